@@ -1,0 +1,261 @@
+//! Errors: what went wrong, where, and what to do.
+//!
+//! Every error a user can cause carries the file it came from; errors in a scene file also carry
+//! the line and column and render as a caret diagnostic (ariadne) with the source line. Imports:
+//! std, ron, ariadne only, so every stage below can use it.
+
+use std::fmt;
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+
+/// A located problem in a text file (a scene or a mesh), ready to be shown to the user.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostic {
+    /// The file the problem is in.
+    pub path: PathBuf,
+    /// 1-based line of the start of the span.
+    pub line: usize,
+    /// 1-based column (in characters) of the start of the span.
+    pub column: usize,
+    /// Byte range of the offending text in `source`.
+    pub span: Range<usize>,
+    /// What went wrong, in one sentence.
+    pub message: String,
+    /// A short label shown under the caret, e.g. "expected a value in [0, 1]".
+    pub label: String,
+    /// What to do about it, if we know.
+    pub help: Option<String>,
+    /// The whole file text (kept so the diagnostic can show the line).
+    pub source: String,
+}
+
+impl Diagnostic {
+    /// A diagnostic at a byte range of `source`.
+    pub fn at_bytes(
+        path: &Path,
+        source: &str,
+        span: Range<usize>,
+        message: impl Into<String>,
+        label: impl Into<String>,
+    ) -> Diagnostic {
+        let start = span.start.min(source.len());
+        let end = span.end.clamp(start, source.len());
+        let (line, column) = line_column(source, start);
+        Diagnostic {
+            path: path.to_path_buf(),
+            line,
+            column,
+            span: start..end,
+            message: message.into(),
+            label: label.into(),
+            help: None,
+            source: source.to_owned(),
+        }
+    }
+
+    /// A diagnostic at 1-based (line, column in chars) positions, as ron reports them.
+    pub fn at_position(
+        path: &Path,
+        source: &str,
+        start: (usize, usize),
+        end: (usize, usize),
+        message: impl Into<String>,
+        label: impl Into<String>,
+    ) -> Diagnostic {
+        let a = byte_offset(source, start.0, start.1);
+        let mut b = byte_offset(source, end.0, end.1);
+        if b <= a {
+            // Point at one character at least, so the caret is visible.
+            b = source[a..].chars().next().map_or(a, |c| a + c.len_utf8());
+        }
+        Diagnostic::at_bytes(path, source, a..b, message, label)
+    }
+
+    /// Adds the "what to do" line.
+    #[must_use]
+    pub fn with_help(mut self, help: impl Into<String>) -> Diagnostic {
+        self.help = Some(help.into());
+        self
+    }
+
+    /// Renders the diagnostic with the source line and a caret, without colour.
+    pub fn render(&self) -> String {
+        use ariadne::{Config, IndexType, Label, Report, ReportKind, Source};
+        let id = self.path.display().to_string();
+        let mut report = Report::build(ReportKind::Error, (id.clone(), self.span.clone()))
+            .with_config(
+                Config::default()
+                    .with_color(false)
+                    .with_index_type(IndexType::Byte),
+            )
+            .with_message(&self.message)
+            .with_label(Label::new((id.clone(), self.span.clone())).with_message(&self.label));
+        if let Some(help) = &self.help {
+            report = report.with_help(help);
+        }
+        let mut out = Vec::new();
+        let written = report
+            .finish()
+            .write((id.clone(), Source::from(self.source.as_str())), &mut out);
+        let body = match written {
+            Ok(()) => String::from_utf8_lossy(&out).into_owned(),
+            Err(_) => String::new(),
+        };
+        // ariadne's header names file:line:column, so editors and terminals can jump to it.
+        body
+    }
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{}:{}:{}: {}",
+            self.path.display(),
+            self.line,
+            self.column,
+            self.message
+        )
+    }
+}
+
+/// 1-based line and char column of a byte offset.
+pub fn line_column(source: &str, offset: usize) -> (usize, usize) {
+    let before = &source[..offset.min(source.len())];
+    let line = before.matches('\n').count() + 1;
+    let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+    (line, before[line_start..].chars().count() + 1)
+}
+
+/// Byte offset of a 1-based (line, char column) position; clamps to the text.
+pub fn byte_offset(source: &str, line: usize, column: usize) -> usize {
+    let mut offset = 0;
+    for (i, text) in source.split_inclusive('\n').enumerate() {
+        if i + 1 == line {
+            return offset
+                + text
+                    .char_indices()
+                    .nth(column.saturating_sub(1))
+                    .map_or(text.trim_end_matches('\n').len(), |(b, _)| b);
+        }
+        offset += text.len();
+    }
+    source.len()
+}
+
+/// Everything that can go wrong in feny, by stage.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A problem in a scene or mesh file, with its location.
+    #[error("{0}")]
+    Located(Box<Diagnostic>),
+    /// A file could not be read or written.
+    #[error("{path}: {action}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What we were doing ("cannot read the scene file", ...).
+        action: &'static str,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// A problem with a file as a whole (no single location), e.g. a missing camera.
+    #[error("{path}: {message}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong and what to do.
+        message: String,
+    },
+    /// A bad command-line value or combination.
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    /// The full text to print for this error: caret diagnostics for located errors.
+    pub fn report(&self) -> String {
+        match self {
+            Error::Located(d) => d.render(),
+            other => format!("error: {other}\n"),
+        }
+    }
+
+    /// Wraps an I/O error with the file and what we were doing.
+    pub fn io(path: &Path, action: &'static str, source: std::io::Error) -> Error {
+        Error::Io {
+            path: path.to_path_buf(),
+            action,
+            source,
+        }
+    }
+}
+
+impl From<Diagnostic> for Error {
+    fn from(d: Diagnostic) -> Error {
+        Error::Located(Box::new(d))
+    }
+}
+
+/// The result type of feny's library functions.
+pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// The closest of `candidates` to `word` by edit distance, if it is close enough to be a likely
+/// typo (at most a third of the word's length, and at least one edit allowed).
+pub fn nearest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
+    let limit = (word.chars().count() / 3).max(1);
+    candidates
+        .into_iter()
+        .map(|c| (edit_distance(&word.to_lowercase(), &c.to_lowercase()), c))
+        .filter(|(d, _)| *d <= limit)
+        .min_by_key(|(d, _)| *d)
+        .map(|(_, c)| c)
+}
+
+/// Levenshtein distance over chars.
+fn edit_distance(a: &str, b: &str) -> usize {
+    let b: Vec<char> = b.chars().collect();
+    let mut row: Vec<usize> = (0..=b.len()).collect();
+    for (i, ca) in a.chars().enumerate() {
+        let mut previous_diagonal = row[0];
+        row[0] = i + 1;
+        for (j, &cb) in b.iter().enumerate() {
+            let substitution = previous_diagonal + usize::from(ca != cb);
+            previous_diagonal = row[j + 1];
+            row[j + 1] = substitution.min(row[j] + 1).min(row[j + 1] + 1);
+        }
+    }
+    row[b.len()]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn positions_round_trip_with_multibyte_text() {
+        let src = "ab\né x\nlast";
+        let off = byte_offset(src, 2, 3);
+        assert_eq!(&src[off..off + 1], "x");
+        assert_eq!(line_column(src, off), (2, 3));
+    }
+
+    #[test]
+    fn nearest_name_suggests_typos_only() {
+        let names = ["shininess", "specular", "diffuse"];
+        assert_eq!(nearest("shinyness", names), Some("shininess"));
+        assert_eq!(nearest("difuse", names), Some("diffuse"));
+        assert_eq!(nearest("radius", names), None);
+    }
+
+    #[test]
+    fn rendered_diagnostic_names_file_line_and_shows_caret() {
+        let src = "(\n  width: -3,\n)";
+        let d = Diagnostic::at_position(Path::new("s.ron"), src, (2, 10), (2, 12), "bad", "here");
+        let text = d.render();
+        assert!(text.contains("s.ron:2:10"), "{text}");
+        assert!(text.contains("bad"), "{text}");
+        assert!(text.contains("width: -3"), "{text}");
+        assert!(text.contains("here"), "{text}");
+    }
+}

@@ -1,0 +1,171 @@
+//! Stage 6: term buffers → image files.
+//!
+//! A [`Film`] holds one linear float buffer per term slot (see `shade`), plus the path split
+//! (reflected, refracted) and the AOVs (depth, normal, albedo, object id). The beauty image is
+//! computed as the sum of the slots, in slot order, at output time, so the image and its terms
+//! can never disagree.
+
+pub mod atomic;
+pub mod png_out;
+
+use glam::Vec3;
+
+use crate::scene::Encoding;
+use crate::shade::{self, LightTerm};
+
+/// All buffers of one rendered frame, row-major, row 0 at the top.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Film {
+    /// Width in pixels.
+    pub width: u32,
+    /// Height in pixels.
+    pub height: u32,
+    /// Light names, by light slot.
+    pub light_names: Vec<String>,
+    /// Slot-major term buffers: slot `s` is `terms[s * pixels .. (s + 1) * pixels]`.
+    pub terms: Vec<Vec3>,
+    /// Light that arrived through the first reflection.
+    pub reflected: Vec<Vec3>,
+    /// Light that arrived through the first refraction.
+    pub refracted: Vec<Vec3>,
+    /// Distance from the eye to the first hit (first sample; `+∞` on a miss).
+    pub depth: Vec<f32>,
+    /// First-hit shading normal, averaged over samples.
+    pub normal: Vec<Vec3>,
+    /// First-hit `k_d`, averaged over samples.
+    pub albedo: Vec<Vec3>,
+    /// First-hit entity index (first sample; `u32::MAX` on a miss).
+    pub object: Vec<u32>,
+}
+
+/// The named, summed term images a user asks for (`--terms`), besides the per-light ones.
+pub const COMPONENTS: [&str; 7] = [
+    "background",
+    "emission",
+    "ambient",
+    "diffuse",
+    "specular",
+    "reflected",
+    "refracted",
+];
+
+impl Film {
+    /// A black film with `slots` term buffers.
+    pub fn new(width: u32, height: u32, light_names: Vec<String>) -> Film {
+        let pixels = width as usize * height as usize;
+        let slots = shade::slot_count(light_names.len());
+        Film {
+            width,
+            height,
+            light_names,
+            terms: vec![Vec3::ZERO; slots * pixels],
+            reflected: vec![Vec3::ZERO; pixels],
+            refracted: vec![Vec3::ZERO; pixels],
+            depth: vec![f32::INFINITY; pixels],
+            normal: vec![Vec3::ZERO; pixels],
+            albedo: vec![Vec3::ZERO; pixels],
+            object: vec![u32::MAX; pixels],
+        }
+    }
+
+    /// Pixels per buffer.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// Number of term slots.
+    pub fn slots(&self) -> usize {
+        self.terms.len() / self.pixels().max(1)
+    }
+
+    /// One slot's buffer.
+    pub fn slot(&self, s: usize) -> &[Vec3] {
+        let n = self.pixels();
+        &self.terms[s * n..(s + 1) * n]
+    }
+
+    /// The image: the sum of every slot, in slot order.
+    pub fn beauty(&self) -> Vec<Vec3> {
+        self.sum_slots(0..self.slots())
+    }
+
+    /// The sum of the given slots, in the given order.
+    pub fn sum_slots(&self, slots: impl IntoIterator<Item = usize> + Clone) -> Vec<Vec3> {
+        let mut out = vec![Vec3::ZERO; self.pixels()];
+        for s in slots {
+            for (o, v) in out.iter_mut().zip(self.slot(s)) {
+                *o += *v;
+            }
+        }
+        out
+    }
+
+    /// A summed component by name (one of [`COMPONENTS`]), or a single light term
+    /// `"<light>.<ambient|diffuse|specular>"`.
+    pub fn component(&self, name: &str) -> Option<Vec<Vec3>> {
+        let lights = 0..self.light_names.len();
+        let per_light = |t: LightTerm| lights.clone().map(move |l| shade::light_slot(l, t));
+        Some(match name {
+            "background" => self.slot(shade::BACKGROUND).to_vec(),
+            "emission" => self.slot(shade::EMISSION).to_vec(),
+            "ambient" => self.sum_slots(
+                std::iter::once(shade::GLOBAL_AMBIENT).chain(per_light(LightTerm::Ambient)),
+            ),
+            "diffuse" => self.sum_slots(per_light(LightTerm::Diffuse)),
+            "specular" => self.sum_slots(per_light(LightTerm::Specular)),
+            "reflected" => self.reflected.clone(),
+            "refracted" => self.refracted.clone(),
+            _ => {
+                let (light, term) = name.rsplit_once('.')?;
+                let l = self.light_names.iter().position(|n| n == light)?;
+                let t = match term {
+                    "ambient" => LightTerm::Ambient,
+                    "diffuse" => LightTerm::Diffuse,
+                    "specular" => LightTerm::Specular,
+                    _ => return None,
+                };
+                self.slot(shade::light_slot(l, t)).to_vec()
+            }
+        })
+    }
+}
+
+/// A linear value as an 8-bit channel: `round(clamp(c, 0, 1) · 255)`, after the sRGB curve if
+/// asked for.
+#[inline]
+pub fn encode_channel(c: f32, encoding: Encoding) -> u8 {
+    let c = if c.is_nan() { 0.0 } else { c.clamp(0.0, 1.0) };
+    let c = match encoding {
+        Encoding::Direct => c,
+        Encoding::Srgb => {
+            if c <= 0.003_130_8 {
+                12.92 * c
+            } else {
+                1.055 * c.powf(1.0 / 2.4) - 0.055
+            }
+        }
+    };
+    (c * 255.0).round() as u8
+}
+
+/// An RGB buffer as 8-bit RGB bytes.
+pub fn encode_rgb8(pixels: &[Vec3], encoding: Encoding) -> Vec<u8> {
+    pixels
+        .iter()
+        .flat_map(|p| p.to_array().map(|c| encode_channel(c, encoding)))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn direct_encoding_rounds_and_clamps() {
+        assert_eq!(encode_channel(0.5, Encoding::Direct), 128);
+        assert_eq!(encode_channel(1.7, Encoding::Direct), 255);
+        assert_eq!(encode_channel(-0.2, Encoding::Direct), 0);
+        assert_eq!(encode_channel(f32::NAN, Encoding::Direct), 0);
+        assert_eq!(encode_channel(0.5, Encoding::Srgb), 188);
+    }
+}

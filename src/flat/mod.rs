@@ -1,0 +1,341 @@
+//! Stage 2: `hecs::World` → flat, cache-friendly render data.
+//!
+//! [`build_meshes`] builds one bottom-level BVH per mesh file (once per scene, reused by every
+//! frame of an animation); [`FlatScene::extract`] is the system that queries the world and lays
+//! out objects, a top-level BVH over them, one light array per light type, the materials and the
+//! camera. After it, nothing touches the world: the hot path reads only these arrays.
+
+pub mod camera;
+pub mod lights;
+
+use std::sync::Arc;
+
+use glam::{Affine3A, Mat3A, Vec3};
+
+use crate::accel::{Aabb, Bvh, TriangleBvh};
+use crate::scene::{
+    Camera, EntityIndex, Light, Material, MaterialId, MeshAsset, MeshId, Name, Scene, Settings,
+    Shape, Transform,
+};
+pub use camera::PinholeCamera;
+pub use lights::Lights;
+
+/// A mesh ready for tracing: its BVH plus what shading needs per triangle.
+pub struct MeshAccel {
+    /// Bottom-level BVH over the mesh's triangles (object space).
+    pub bvh: TriangleBvh,
+    /// The triangles, indexed by `Hit::prim`, for face normals.
+    pub triangles: Vec<[Vec3; 3]>,
+    /// Per-corner normals, for smooth shading, if the file had them.
+    pub normals: Option<Vec<[Vec3; 3]>>,
+    /// Per triangle, an index into the scene's materials (`u32::MAX`: none in the file).
+    pub triangle_materials: Vec<u32>,
+    /// Whether every material of the mesh is opaque (it then blocks shadow rays).
+    pub opaque: bool,
+}
+
+/// Builds the bottom-level structure of each mesh (in parallel inside the BVH builder).
+pub fn build_meshes(scene: &Scene) -> Vec<Arc<MeshAccel>> {
+    scene
+        .meshes
+        .iter()
+        .zip(&scene.mesh_material_base)
+        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &scene.materials)))
+        .collect()
+}
+
+fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> MeshAccel {
+    let triangle_materials: Vec<u32> = asset
+        .triangle_materials
+        .iter()
+        .map(|&m| {
+            if m == u32::MAX {
+                u32::MAX
+            } else {
+                m + material_base
+            }
+        })
+        .collect();
+    let opaque = triangle_materials
+        .iter()
+        .all(|&m| m == u32::MAX || materials[m as usize].transparency == Vec3::ZERO);
+    MeshAccel {
+        bvh: TriangleBvh::build(&asset.triangles),
+        triangles: asset.triangles.clone(),
+        normals: asset.normals.clone(),
+        triangle_materials,
+        opaque,
+    }
+}
+
+/// The geometry of an object, in its own space.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ObjectShape {
+    /// Sphere at the origin.
+    Sphere {
+        /// Radius.
+        radius: f32,
+    },
+    /// The plane `normal · p = offset` (unit normal).
+    Plane {
+        /// Unit normal.
+        normal: Vec3,
+        /// Offset along the normal.
+        offset: f32,
+    },
+    /// Box `[-half, half]`.
+    Cuboid {
+        /// Half edge lengths.
+        half: Vec3,
+    },
+    /// One triangle.
+    Triangle {
+        /// Corners.
+        corners: [Vec3; 3],
+    },
+    /// An instance of `FlatScene::meshes[mesh]`.
+    Mesh {
+        /// Index into `FlatScene::meshes`.
+        mesh: u32,
+    },
+}
+
+/// One renderable object: a shape placed in the world with a material.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Object {
+    /// The shape in object space.
+    pub shape: ObjectShape,
+    /// Object → world.
+    pub to_world: Affine3A,
+    /// World → object (rays are intersected in object space; `t` is unchanged because the
+    /// direction is not renormalised).
+    pub to_object: Affine3A,
+    /// Transforms object-space normals to world space (inverse transpose).
+    pub normal_to_world: Mat3A,
+    /// Material index (`u32::MAX` for meshes without an override: per-triangle materials).
+    pub material: u32,
+    /// The entity's position in the scene file (the object-id AOV).
+    pub id: u32,
+    /// Whether `to_world` is the identity (rays need no transform).
+    pub identity: bool,
+    /// Whether it blocks shadow rays (opaque material).
+    pub opaque: bool,
+}
+
+/// Everything a frame needs, flat.
+pub struct FlatScene {
+    /// Render settings (after command-line overrides).
+    pub settings: Settings,
+    /// The camera.
+    pub camera: PinholeCamera,
+    /// `I_ga`.
+    pub global_ambient: Vec3,
+    /// All materials; index `materials.len() - 1` is the default material.
+    pub materials: Vec<Material>,
+    /// All objects: the bounded ones first (indexed by the top-level BVH), then the infinite
+    /// planes from `first_plane` on (tested for every ray).
+    pub objects: Vec<Object>,
+    /// Index of the first plane in `objects`.
+    pub first_plane: usize,
+    /// Top-level BVH over `objects[..first_plane]`.
+    pub tlas: Bvh,
+    /// Bottom-level structures, shared between frames and instances.
+    pub meshes: Vec<Arc<MeshAccel>>,
+    /// Lights, one array per type.
+    pub lights: Lights,
+}
+
+impl FlatScene {
+    /// The system that flattens the world. `meshes` comes from [`build_meshes`] on the same
+    /// scene; `settings` may differ from the file's (command-line overrides).
+    pub fn extract(scene: &Scene, meshes: &[Arc<MeshAccel>], settings: Settings) -> FlatScene {
+        let world = &scene.world;
+        let mut materials = scene.materials.clone();
+        materials.push(Material::default());
+        let default_material = (materials.len() - 1) as u32;
+
+        // Objects, in file order so ids and output never depend on archetype order.
+        let mut shapes: Vec<(u32, Object)> = Vec::new();
+        for (index, shape, transform, material, mesh_id) in world
+            .query::<(
+                &EntityIndex,
+                &Shape,
+                Option<&Transform>,
+                Option<&MaterialId>,
+                Option<&MeshId>,
+            )>()
+            .iter()
+        {
+            let to_world = transform.map_or(Affine3A::IDENTITY, Transform::matrix);
+            let object_shape = match shape {
+                Shape::Sphere(s) => ObjectShape::Sphere { radius: s.radius },
+                Shape::Plane(p) => {
+                    let length = p.normal.length();
+                    ObjectShape::Plane {
+                        normal: p.normal / length,
+                        offset: p.offset,
+                    }
+                }
+                Shape::Cuboid(c) => ObjectShape::Cuboid { half: c.size * 0.5 },
+                Shape::Triangle(t) => ObjectShape::Triangle {
+                    corners: [t.a, t.b, t.c],
+                },
+                Shape::Mesh(_) => ObjectShape::Mesh {
+                    mesh: mesh_id.map_or(0, |m| m.0),
+                },
+            };
+            let material = match (material, &object_shape) {
+                (Some(m), _) => m.0,
+                (None, ObjectShape::Mesh { .. }) => u32::MAX,
+                (None, _) => default_material,
+            };
+            let opaque = match (material, &object_shape) {
+                (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].opaque,
+                (m, _) => materials[m as usize].transparency == Vec3::ZERO,
+            };
+            let object = Object {
+                shape: object_shape,
+                to_world,
+                to_object: to_world.inverse(),
+                normal_to_world: to_world.matrix3.inverse().transpose(),
+                material,
+                id: index.0,
+                identity: to_world == Affine3A::IDENTITY,
+                opaque,
+            };
+            shapes.push((index.0, object));
+        }
+        shapes.sort_by_key(|(i, _)| *i);
+        let (planes, mut objects): (Vec<Object>, Vec<Object>) = shapes
+            .into_iter()
+            .map(|(_, o)| o)
+            .partition(|o| matches!(o.shape, ObjectShape::Plane { .. }));
+        let boxes: Vec<Aabb> = objects.iter().map(|o| world_bounds(o, meshes)).collect();
+        let first_plane = objects.len();
+        objects.extend(planes);
+        let tlas = Bvh::build(&boxes);
+
+        FlatScene {
+            camera: extract_camera(scene, &settings),
+            lights: extract_lights(world),
+            settings,
+            global_ambient: scene.global_ambient,
+            materials,
+            objects,
+            first_plane,
+            tlas,
+            meshes: meshes.to_vec(),
+        }
+    }
+
+    /// The number of term slots: background, emission, global ambient, then per light its
+    /// ambient, diffuse and specular.
+    pub fn term_slots(&self) -> usize {
+        crate::shade::slot_count(self.lights.len())
+    }
+}
+
+/// World-space bounds of a bounded object.
+pub fn world_bounds(o: &Object, meshes: &[Arc<MeshAccel>]) -> Aabb {
+    let local = match o.shape {
+        ObjectShape::Sphere { radius } => Aabb {
+            min: Vec3::splat(-radius),
+            max: Vec3::splat(radius),
+        },
+        ObjectShape::Cuboid { half } => Aabb {
+            min: -half,
+            max: half,
+        },
+        ObjectShape::Triangle { corners } => {
+            let mut b = Aabb::empty();
+            corners.iter().for_each(|&c| b.grow(c));
+            b
+        }
+        ObjectShape::Mesh { mesh } => meshes[mesh as usize].bvh.bounds(),
+        ObjectShape::Plane { .. } => Aabb {
+            min: Vec3::NEG_INFINITY,
+            max: Vec3::INFINITY,
+        },
+    };
+    if !(local.min.cmple(local.max).all()) {
+        return local; // empty (e.g. an empty mesh)
+    }
+    // Transform the 8 corners.
+    let mut out = Aabb::empty();
+    for i in 0..8 {
+        let corner = Vec3::new(
+            if i & 1 == 0 { local.min.x } else { local.max.x },
+            if i & 2 == 0 { local.min.y } else { local.max.y },
+            if i & 4 == 0 { local.min.z } else { local.max.z },
+        );
+        out.grow(o.to_world.transform_point3(corner));
+    }
+    out
+}
+
+fn extract_camera(scene: &Scene, settings: &Settings) -> PinholeCamera {
+    let mut camera = Camera {
+        eye: Vec3::new(0.0, 0.0, 5.0),
+        target: Vec3::ZERO,
+        up: Vec3::Y,
+        fov: 45.0,
+    };
+    for (c, t) in scene.world.query::<(&Camera, Option<&Transform>)>().iter() {
+        camera = *c;
+        if let Some(t) = t {
+            let m = t.matrix();
+            camera.eye = m.transform_point3(c.eye);
+            camera.target = m.transform_point3(c.target);
+            camera.up = m.transform_vector3(c.up);
+        }
+    }
+    PinholeCamera::new(
+        camera.eye.as_dvec3(),
+        camera.target.as_dvec3(),
+        camera.up.as_dvec3(),
+        f64::from(camera.fov),
+        settings.width,
+        settings.height,
+    )
+}
+
+fn extract_lights(world: &hecs::World) -> Lights {
+    let mut found: Vec<(u32, Option<String>, Light, Option<Transform>)> = world
+        .query::<(&EntityIndex, &Light, Option<&Name>, Option<&Transform>)>()
+        .iter()
+        .map(|(i, l, n, t)| (i.0, n.map(|n| n.0.clone()), *l, t.copied()))
+        .collect();
+    found.sort_by_key(|f| f.0);
+    let mut lights = Lights::default();
+    for (slot, (_, name, light, transform)) in found.into_iter().enumerate() {
+        let slot_u = slot as u32;
+        let m = transform.map_or(Affine3A::IDENTITY, |t| t.matrix());
+        lights
+            .names
+            .push(name.unwrap_or_else(|| format!("light{slot}")));
+        let colors = light.colors();
+        match light {
+            Light::Point(p) => lights.point.push(lights::PointLight {
+                position: m.transform_point3(p.position),
+                colors,
+                attenuation: p.attenuation,
+                slot: slot_u,
+            }),
+            Light::Directional(d) => lights.directional.push(lights::DirectionalLight {
+                to_light: -m.transform_vector3(d.direction).normalize(),
+                colors,
+                slot: slot_u,
+            }),
+            Light::Spot(s) => lights.spot.push(lights::SpotLight {
+                position: m.transform_point3(s.position),
+                axis: m.transform_vector3(s.axis).normalize(),
+                cos_half_angle: s.half_angle.to_radians().cos(),
+                exponent: s.exponent,
+                colors,
+                attenuation: s.attenuation,
+                slot: slot_u,
+            }),
+        }
+    }
+    lights
+}

@@ -1,0 +1,42 @@
+//! # feny
+//!
+//! A fast, data-oriented CPU ray tracer for the classical empirical lighting model: global
+//! ambient plus, per light, ambient, diffuse and specular terms; point, directional and spot
+//! lights; ray casting and Whitted ray tracing.
+//!
+//! Data flows one way, and the modules are declared in that order; each imports only from
+//! modules above it:
+//!
+//! ```text
+//! scene file ──scene──▶ hecs::World ──flat──▶ FlatScene (BVHs, light arrays, camera)
+//!   ──trace──▶ hits ──shade──▶ term slots ──render──▶ Film ──film──▶ PNG / EXR files
+//! ```
+//!
+//! ```
+//! let source = r#"(
+//!     entities: [
+//!         [Camera(eye: (0, 0, 4), target: (0, 0, 0), fov: 40)],
+//!         [Sphere(radius: 1), Material(diffuse: (0.9, 0.2, 0.1))],
+//!         [PointLight(position: (2, 3, 4))],
+//!     ],
+//!     settings: (width: 32, height: 24),
+//! )"#;
+//! let scene = feny::scene::load_str("inline.ron".as_ref(), source.to_string()).unwrap();
+//! let meshes = feny::flat::build_meshes(&scene);
+//! let flat = feny::flat::FlatScene::extract(&scene, &meshes, scene.settings);
+//! let (film, _stats) = feny::render::render(&flat, &Default::default(), None);
+//! let centre = film.beauty()[(12 * 32 + 16) as usize];
+//! assert!(centre.x > centre.y, "a red sphere lit from the front: {centre}");
+//! ```
+#![warn(missing_docs)]
+
+pub mod accel;
+pub mod error;
+pub mod film;
+pub mod flat;
+pub mod render;
+pub mod scene;
+pub mod shade;
+pub mod trace;
+
+pub use error::{Error, Result};

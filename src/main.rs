@@ -1,0 +1,280 @@
+//! The `feny` command line: parse arguments, call the library, print errors, set the exit code.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use feny::error::{Error, Result};
+use feny::film::{self, Film};
+use feny::flat::{self, FlatScene};
+use feny::render::{self, RenderOptions, RenderStats};
+use feny::scene::{self, Mode, Scene, Settings};
+
+#[derive(Parser)]
+#[command(name = "feny", version, about = "A fast, data-oriented CPU ray tracer", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Render a scene to a PNG image (and, on request, its term images).
+    Render(RenderArgs),
+    /// Validate a scene without rendering, and summarise it.
+    Check {
+        /// The scene file (RON).
+        scene: PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ModeArg {
+    /// Ray casting: nearest hit, local shading only.
+    Cast,
+    /// Whitted ray tracing: shadows, reflection, refraction.
+    Trace,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// The scene file (RON).
+    scene: PathBuf,
+    /// The output image (PNG).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Image width in pixels (overrides the scene's settings).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels (overrides the scene's settings).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Samples per pixel (overrides the scene's settings).
+    #[arg(long)]
+    spp: Option<u32>,
+    /// Worker threads (default: all cores). The output is identical for any count.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Ray casting or ray tracing (overrides the scene's settings).
+    #[arg(long, value_enum)]
+    mode: Option<ModeArg>,
+    /// Also write each term as a PNG: PREFIX.emission.png, PREFIX.diffuse.png, ...,
+    /// PREFIX.<light>.<term>.png.
+    #[arg(long, value_name = "PREFIX")]
+    terms: Option<PathBuf>,
+    /// Trace primary rays one at a time instead of in 8-ray packets (same output).
+    #[arg(long)]
+    no_packets: bool,
+    /// Print where the time went and how many rays of each kind were traced.
+    #[arg(long)]
+    stats: bool,
+    /// No progress bar and no summary line.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Render(args) => render_command(&args),
+        Command::Check { scene } => check_command(&scene),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprint!("{}", e.report());
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// The scene's settings with the command line's overrides, checked.
+fn settings_with_overrides(scene: &Scene, args: &RenderArgs) -> Result<Settings> {
+    let mut s = scene.settings;
+    if let Some(w) = args.width {
+        s.width = w;
+    }
+    if let Some(h) = args.height {
+        s.height = h;
+    }
+    if let Some(n) = args.spp {
+        if n == 0 {
+            return Err(Error::Usage("--spp must be at least 1".into()));
+        }
+        s.samples = n;
+    }
+    if let Some(m) = args.mode {
+        s.mode = match m {
+            ModeArg::Cast => Mode::Cast,
+            ModeArg::Trace => Mode::Trace,
+        };
+    }
+    scene::check_resolution(s.width, s.height)
+        .map_err(|m| Error::Usage(format!("{m}; lower --width/--height")))?;
+    Ok(s)
+}
+
+fn render_command(args: &RenderArgs) -> Result<()> {
+    let started = Instant::now();
+    let scene = scene::load(&args.scene)?;
+    let settings = settings_with_overrides(&scene, args)?;
+    film::atomic::check_writable(&args.output)?;
+    if let Some(prefix) = &args.terms {
+        film::atomic::check_writable(&prefix.with_extension("x.png"))?;
+    }
+    let meshes = flat::build_meshes(&scene);
+    let flat = FlatScene::extract(&scene, &meshes, settings);
+    let setup = started.elapsed();
+
+    let options = RenderOptions {
+        threads: args.threads,
+        packets: !args.no_packets,
+    };
+    let tiles = u64::from(settings.width.div_ceil(render::TILE))
+        * u64::from(settings.height.div_ceil(render::TILE));
+    let bar = progress_bar(args.quiet, tiles);
+    let tick = |n: u64| bar.inc(n);
+    let (film, stats) = render::render(&flat, &options, Some(&tick));
+    bar.finish_and_clear();
+
+    let write_start = Instant::now();
+    film::png_out::write_png(
+        &args.output,
+        film.width,
+        film.height,
+        &film.beauty(),
+        settings.encoding,
+    )?;
+    if let Some(prefix) = &args.terms {
+        write_term_pngs(&film, prefix, settings.encoding)?;
+    }
+    let write_time = write_start.elapsed();
+    if !args.quiet {
+        print_summary(&args.output, &settings, &stats);
+    }
+    if args.stats {
+        print_stats(&stats, setup, write_time);
+    }
+    Ok(())
+}
+
+fn progress_bar(quiet: bool, tiles: u64) -> indicatif::ProgressBar {
+    use std::io::IsTerminal;
+    if quiet || !std::io::stderr().is_terminal() {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(tiles);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} rendering [{bar:40}] {pos}/{len} tiles, ETA {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    // Only long renders show the bar (indicatif draws after a short delay anyway).
+    bar
+}
+
+/// One PNG per summed component and per light term.
+fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Result<()> {
+    let mut names: Vec<String> = film::COMPONENTS.iter().map(|s| s.to_string()).collect();
+    for light in &film.light_names {
+        for term in ["ambient", "diffuse", "specular"] {
+            names.push(format!("{light}.{term}"));
+        }
+    }
+    for name in names {
+        if let Some(pixels) = film.component(&name) {
+            let path = PathBuf::from(format!("{}.{name}.png", prefix.display()));
+            film::png_out::write_png(&path, film.width, film.height, &pixels, encoding)?;
+        }
+    }
+    Ok(())
+}
+
+fn print_summary(output: &Path, s: &Settings, stats: &RenderStats) {
+    let secs = stats.elapsed.as_secs_f64();
+    let rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
+    eprintln!(
+        "rendered {}×{} at {} spp ({}) in {:.3} s: {} rays ({:.2} Mrays/s) → {}",
+        s.width,
+        s.height,
+        s.samples,
+        match s.mode {
+            Mode::Cast => "ray casting",
+            Mode::Trace => "ray tracing",
+        },
+        secs,
+        rays,
+        rays as f64 / secs.max(1e-9) / 1e6,
+        output.display()
+    );
+}
+
+fn print_stats(stats: &RenderStats, setup: std::time::Duration, write: std::time::Duration) {
+    let busy = (stats.primary_time + stats.shading_time)
+        .as_secs_f64()
+        .max(1e-12);
+    println!("stats setup_ms={:.3}", setup.as_secs_f64() * 1e3);
+    println!("stats render_ms={:.3}", stats.elapsed.as_secs_f64() * 1e3);
+    println!("stats write_ms={:.3}", write.as_secs_f64() * 1e3);
+    println!(
+        "stats primary_rays={} shadow_rays={} secondary_rays={}",
+        stats.rays.primary, stats.rays.shadow, stats.rays.secondary
+    );
+    println!(
+        "stats primary_share={:.3} shading_share={:.3}",
+        stats.primary_time.as_secs_f64() / busy,
+        stats.shading_time.as_secs_f64() / busy
+    );
+}
+
+fn check_command(path: &Path) -> Result<()> {
+    let scene = scene::load(path)?;
+    let world = &scene.world;
+    let entities = world.len();
+    let mut shapes = std::collections::BTreeMap::<&str, usize>::new();
+    for s in world.query::<&scene::Shape>().iter() {
+        *shapes.entry(s.kind()).or_default() += 1;
+    }
+    let mut lights = std::collections::BTreeMap::<&str, usize>::new();
+    for l in world.query::<&scene::Light>().iter() {
+        *lights.entry(l.kind()).or_default() += 1;
+    }
+    let list = |m: &std::collections::BTreeMap<&str, usize>| {
+        if m.is_empty() {
+            "none".to_string()
+        } else {
+            m.iter()
+                .map(|(k, v)| format!("{v} {k}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    };
+    let triangles: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
+    println!("{}: ok", path.display());
+    println!("  entities:  {entities}");
+    println!("  shapes:    {}", list(&shapes));
+    println!("  lights:    {}", list(&lights));
+    println!("  materials: {}", scene.materials.len());
+    println!(
+        "  meshes:    {} file(s), {triangles} triangles",
+        scene.meshes.len()
+    );
+    let s = &scene.settings;
+    println!(
+        "  settings:  {}×{}, {} spp, {:?}, {:?} specular, {:?} encoding",
+        s.width, s.height, s.samples, s.mode, s.specular, s.encoding
+    );
+    for m in &scene.meshes {
+        if m.degenerate_skipped > 0 {
+            eprintln!(
+                "warning: {}: skipped {} degenerate (zero-area) triangles",
+                m.path.display(),
+                m.degenerate_skipped
+            );
+        }
+    }
+    Ok(())
+}

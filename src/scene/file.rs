@@ -1,0 +1,135 @@
+//! The top level of a scene file: settings, global ambient, named materials, entities.
+
+use std::collections::BTreeMap;
+
+use glam::Vec3;
+use serde::Deserialize;
+
+use super::components::{Component, Material};
+use super::validate;
+
+/// A whole scene file, as written.
+///
+/// ```ron
+/// (
+///     settings: (width: 640, height: 480),
+///     ambient: (0.1, 0.1, 0.1),
+///     materials: { "red": (diffuse: (0.8, 0.1, 0.1)) },
+///     entities: [
+///         [Camera(eye: (0, 1, 5), target: (0, 0.5, 0))],
+///         [Sphere(radius: 1), Transform(translation: (0, 1, 0)), Material("red")],
+///         [PointLight(position: (2, 4, 3))],
+///     ],
+/// )
+/// ```
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SceneFile {
+    /// Render settings. Defaults: see [`Settings`].
+    #[serde(default)]
+    pub settings: Settings,
+    /// `I_ga`: the global ambient light, RGB >= 0. Default `(0.1, 0.1, 0.1)`.
+    #[serde(
+        default = "default_global_ambient",
+        deserialize_with = "validate::color"
+    )]
+    pub ambient: Vec3,
+    /// Materials by name, used as `Material("name")`. Default none.
+    #[serde(default)]
+    pub materials: BTreeMap<String, Material>,
+    /// Entities, each a list of components.
+    pub entities: Vec<Vec<Component>>,
+}
+
+fn default_global_ambient() -> Vec3 {
+    Vec3::splat(0.1)
+}
+
+/// Which specular formula to use (the lecture gives none).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum SpecularModel {
+    /// `max(0, R·V)^shininess`, `R = 2(n·L)n − L`.
+    #[default]
+    Phong,
+    /// `max(0, n·H)^shininess`, `H = normalize(L + V)`.
+    BlinnPhong,
+}
+
+/// How linear values become 8-bit output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum Encoding {
+    /// `round(clamp(C, 0, 1) · 255)`, as fixed-function OpenGL writes its values.
+    #[default]
+    Direct,
+    /// The sRGB transfer curve, then 8 bits.
+    Srgb,
+}
+
+/// The lecture's two algorithms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum Mode {
+    /// Nearest hit per primary ray, shaded locally: no shadows, no secondary rays.
+    #[default]
+    Cast,
+    /// Whitted ray tracing: shadow rays, mirror reflection, refraction, up to `max_depth`.
+    Trace,
+}
+
+/// Render settings.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
+    /// Image width in pixels, >= 1. Default 640.
+    #[serde(default = "default_width")]
+    pub width: u32,
+    /// Image height in pixels, >= 1. Default 480.
+    #[serde(default = "default_height")]
+    pub height: u32,
+    /// Samples per pixel, >= 1, stratified with deterministic jitter; 1 = the pixel centre.
+    /// Default 1.
+    #[serde(default = "default_samples")]
+    pub samples: u32,
+    /// Colour of rays that hit nothing, RGB >= 0. Default `(0, 0, 0)`.
+    #[serde(default, deserialize_with = "validate::color")]
+    pub background: Vec3,
+    /// `Phong` or `BlinnPhong`. Default `Phong`.
+    #[serde(default)]
+    pub specular: SpecularModel,
+    /// `Direct` or `Srgb` 8-bit encoding. Default `Direct`.
+    #[serde(default)]
+    pub encoding: Encoding,
+    /// `Cast` or `Trace`. Default `Cast`.
+    #[serde(default)]
+    pub mode: Mode,
+    /// Trace mode: the deepest reflection/refraction bounce. Default 5.
+    #[serde(default = "default_max_depth")]
+    pub max_depth: u32,
+}
+
+fn default_width() -> u32 {
+    640
+}
+fn default_height() -> u32 {
+    480
+}
+fn default_samples() -> u32 {
+    1
+}
+fn default_max_depth() -> u32 {
+    5
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Settings {
+            width: default_width(),
+            height: default_height(),
+            samples: default_samples(),
+            background: Vec3::ZERO,
+            specular: SpecularModel::default(),
+            encoding: Encoding::default(),
+            mode: Mode::default(),
+            max_depth: default_max_depth(),
+        }
+    }
+}

@@ -1,0 +1,545 @@
+//! Stage 1: scene file → `hecs::World`.
+//!
+//! [`load`] reads a RON scene, checks every value as it parses (so errors point at the value),
+//! resolves material names, loads each mesh file once, and spawns one entity per entry of
+//! `entities`. Nothing downstream of this module parses text; only this module and `systems`
+//! touch the world.
+
+pub mod components;
+pub mod file;
+pub mod mesh;
+mod validate;
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use glam::Vec3;
+
+pub use components::*;
+pub use file::{Encoding, Mode, SceneFile, Settings, SpecularModel};
+pub use mesh::MeshAsset;
+
+use crate::error::{Diagnostic, Error, Result, nearest};
+
+/// The position of an entity in the file's `entities` list (a world component), used as its
+/// object id and to keep output independent of archetype order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub struct EntityIndex(pub u32);
+
+/// Which loaded mesh a `Mesh` entity uses (a world component): an index into `Scene::meshes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MeshId(pub u32);
+
+/// A loaded scene: the world plus what is shared between its entities.
+pub struct Scene {
+    /// The scene file.
+    pub path: PathBuf,
+    /// Its text (kept for diagnostics).
+    pub source: String,
+    /// Render settings.
+    pub settings: Settings,
+    /// `I_ga`.
+    pub global_ambient: Vec3,
+    /// Every material: the scene's named ones, inline ones, then those of mesh files.
+    pub materials: Vec<Material>,
+    /// Each mesh file once, shared by the entities that use it.
+    pub meshes: Vec<MeshAsset>,
+    /// For each mesh, the offset of its file's materials in `materials`.
+    pub mesh_material_base: Vec<u32>,
+    /// The entities.
+    pub world: hecs::World,
+}
+
+/// Reads and loads a scene file.
+pub fn load(path: &Path) -> Result<Scene> {
+    let source = std::fs::read_to_string(path)
+        .map_err(|e| Error::io(path, "cannot read the scene file", e))?;
+    load_str(path, source)
+}
+
+/// The RON options every scene file is read with: `Some` may be implied, and a component's
+/// fields need no second pair of parentheses (`Sphere(radius: 1)`).
+pub fn ron_options() -> ron::Options {
+    use ron::extensions::Extensions;
+    ron::Options::default()
+        .with_default_extension(Extensions::IMPLICIT_SOME | Extensions::UNWRAP_VARIANT_NEWTYPES)
+}
+
+/// Parses a scene file's text into its serde form, with located errors.
+pub fn parse(path: &Path, source: &str) -> Result<SceneFile> {
+    ron_options()
+        .from_str::<SceneFile>(source)
+        .map_err(|e| ron_diagnostic(path, source, &e).into())
+}
+
+/// Loads a scene from text; `path` names it in errors and anchors relative mesh paths.
+pub fn load_str(path: &Path, source: String) -> Result<Scene> {
+    let file = parse(path, &source)?;
+    let mut spawner = Spawner::new(path, &source, &file);
+    let mut world = hecs::World::new();
+    for (index, components) in file.entities.iter().enumerate() {
+        let mut entity = spawner.entity(index, components)?;
+        world.spawn(entity.build());
+    }
+    let cameras = spawner.cameras;
+    if cameras == 0 {
+        let at = find_word(&source, "entities").map_or(0..0, |s| s..s + "entities".len());
+        return Err(Diagnostic::at_bytes(
+            path,
+            &source,
+            at,
+            "the scene has no camera",
+            "no entity in this list has a Camera",
+        )
+        .with_help("add an entity such as `[Camera(eye: (0, 1, 5), target: (0, 0, 0), fov: 45)]`")
+        .into());
+    }
+    check_settings(path, &source, &file.settings)?;
+    Ok(Scene {
+        path: path.to_path_buf(),
+        settings: file.settings,
+        global_ambient: file.ambient,
+        materials: spawner.materials,
+        meshes: spawner.meshes,
+        mesh_material_base: spawner.mesh_material_base,
+        world,
+        source,
+    })
+}
+
+/// Turns file entries into entity builders, resolving names and loading meshes once each.
+struct Spawner<'a> {
+    path: &'a Path,
+    source: &'a str,
+    material_names: Vec<String>,
+    materials: Vec<Material>,
+    meshes: Vec<MeshAsset>,
+    mesh_material_base: Vec<u32>,
+    mesh_ids: HashMap<PathBuf, u32>,
+    /// Byte offsets of every `Word(` in the source, by word, in file order.
+    occurrences: HashMap<&'a str, Vec<usize>>,
+    /// How many of each component we have passed, to find the next one's offset.
+    seen: HashMap<&'static str, usize>,
+    cameras: usize,
+}
+
+impl<'a> Spawner<'a> {
+    fn new(path: &'a Path, source: &'a str, file: &SceneFile) -> Spawner<'a> {
+        Spawner {
+            path,
+            source,
+            material_names: file.materials.keys().cloned().collect(),
+            materials: file.materials.values().copied().collect(),
+            meshes: Vec::new(),
+            mesh_material_base: Vec::new(),
+            mesh_ids: HashMap::new(),
+            occurrences: component_occurrences(source),
+            seen: HashMap::new(),
+            cameras: 0,
+        }
+    }
+
+    /// The source span of the next occurrence of component `word(`.
+    fn next_span(&mut self, word: &'static str) -> std::ops::Range<usize> {
+        let n = self.seen.entry(word).or_insert(0);
+        let at = self.occurrences.get(word).and_then(|v| v.get(*n)).copied();
+        *n += 1;
+        at.map_or(0..0, |s| s..s + word.len())
+    }
+
+    fn error(&self, span: std::ops::Range<usize>, message: String, label: &str) -> Diagnostic {
+        Diagnostic::at_bytes(self.path, self.source, span, message, label)
+    }
+
+    fn entity(&mut self, index: usize, components: &[Component]) -> Result<hecs::EntityBuilder> {
+        let mut b = hecs::EntityBuilder::new();
+        b.add(EntityIndex(index as u32));
+        let mut shape: Option<&'static str> = None;
+        let mut light: Option<&'static str> = None;
+        let mut has_camera = false;
+        let mut has_material = false;
+        let mut has_transform = false;
+        let mut has_name = false;
+        for component in components {
+            let word = component_word(component);
+            let span = self.next_span(word);
+            let duplicate = |seen: bool, what: &str| -> Result<()> {
+                if seen {
+                    return Err(self
+                        .error(
+                            span.clone(),
+                            format!("entity {index} has a second {what}"),
+                            "second one here",
+                        )
+                        .with_help("an entity has at most one of each; make another entity")
+                        .into());
+                }
+                Ok(())
+            };
+            match component {
+                Component::Name(n) => {
+                    duplicate(has_name, "Name")?;
+                    has_name = true;
+                    b.add(Name(n.clone()));
+                }
+                Component::Transform(t) => {
+                    duplicate(has_transform, "Transform")?;
+                    has_transform = true;
+                    b.add(*t);
+                }
+                Component::Sphere(_)
+                | Component::Plane(_)
+                | Component::Cuboid(_)
+                | Component::Triangle(_)
+                | Component::Mesh(_) => {
+                    if let Some(first) = shape {
+                        return Err(self
+                            .error(
+                                span,
+                                format!("entity {index} already has a shape ({first}); a {word} cannot be added"),
+                                "second shape here",
+                            )
+                            .with_help("give each shape its own entity")
+                            .into());
+                    }
+                    shape = Some(word);
+                    let s = match component {
+                        Component::Sphere(s) => Shape::Sphere(*s),
+                        Component::Plane(p) => Shape::Plane(*p),
+                        Component::Cuboid(c) => Shape::Cuboid(*c),
+                        Component::Triangle(t) => Shape::Triangle(*t),
+                        Component::Mesh(m) => {
+                            let id = self.mesh(m, span.clone())?;
+                            b.add(MeshId(id));
+                            Shape::Mesh(m.clone())
+                        }
+                        _ => unreachable!("matched shape components above"),
+                    };
+                    b.add(s);
+                }
+                Component::Material(m) => {
+                    duplicate(has_material, "Material")?;
+                    has_material = true;
+                    let id = match m {
+                        MaterialRef::Inline(m) => {
+                            self.materials.push(*m);
+                            self.material_names.push(String::new());
+                            self.materials.len() - 1
+                        }
+                        MaterialRef::Named(name) => self.named_material(name)?,
+                    };
+                    b.add(MaterialId(id as u32));
+                }
+                Component::PointLight(_)
+                | Component::DirectionalLight(_)
+                | Component::SpotLight(_) => {
+                    if let Some(first) = light {
+                        return Err(self
+                            .error(
+                                span,
+                                format!("entity {index} already has a light ({first})"),
+                                "second light here",
+                            )
+                            .with_help("give each light its own entity")
+                            .into());
+                    }
+                    light = Some(word);
+                    b.add(match component {
+                        Component::PointLight(l) => Light::Point(*l),
+                        Component::DirectionalLight(l) => Light::Directional(*l),
+                        Component::SpotLight(l) => Light::Spot(*l),
+                        _ => unreachable!("matched light components above"),
+                    });
+                }
+                Component::Camera(c) => {
+                    duplicate(has_camera, "Camera")?;
+                    has_camera = true;
+                    self.cameras += 1;
+                    if self.cameras > 1 {
+                        return Err(self
+                            .error(span, "the scene has a second camera".into(), "second camera here")
+                            .with_help("a scene renders through exactly one camera; remove or comment out the others")
+                            .into());
+                    }
+                    if (c.target - c.eye).length_squared() == 0.0 {
+                        return Err(self
+                            .error(
+                                span,
+                                "the camera's eye and target are the same point".into(),
+                                "here",
+                            )
+                            .with_help("move `target` to the point the camera looks at")
+                            .into());
+                    }
+                    if (c.target - c.eye).cross(c.up).length_squared() == 0.0 {
+                        return Err(self
+                            .error(
+                                span,
+                                "the camera's `up` is parallel to its view direction".into(),
+                                "here",
+                            )
+                            .with_help("use an `up` that is not along eye → target, e.g. (0, 1, 0)")
+                            .into());
+                    }
+                    b.add(*c);
+                }
+            }
+        }
+        if has_material && shape.is_none() {
+            let span = self.occurrences.get("Material").map_or(0..0, |_| 0..0);
+            return Err(self
+                .error(
+                    span,
+                    format!("entity {index} has a Material but no shape"),
+                    "here",
+                )
+                .with_help("add a Sphere, Plane, Cuboid, Triangle or Mesh to the entity")
+                .into());
+        }
+        Ok(b)
+    }
+
+    fn named_material(&self, name: &str) -> Result<usize> {
+        if let Some(i) = self
+            .material_names
+            .iter()
+            .position(|n| !n.is_empty() && n == name)
+        {
+            return Ok(i);
+        }
+        let quoted = format!("\"{name}\"");
+        let at = self
+            .source
+            .match_indices(&quoted)
+            .map(|(i, _)| i)
+            .find(|&i| self.source[..i].trim_end().ends_with("Material("))
+            .map_or(0..0, |i| i..i + quoted.len());
+        let known: Vec<&str> = self
+            .material_names
+            .iter()
+            .filter(|n| !n.is_empty())
+            .map(String::as_str)
+            .collect();
+        let help = match nearest(name, known.iter().copied()) {
+            Some(n) => format!("did you mean \"{n}\"?"),
+            None if known.is_empty() => "the scene's `materials` map is empty; define it there, or write the material inline".into(),
+            None => format!("the scene's materials are: {}", known.join(", ")),
+        };
+        Err(self
+            .error(
+                at,
+                format!("unknown material \"{name}\""),
+                "not in the scene's `materials`",
+            )
+            .with_help(help)
+            .into())
+    }
+
+    fn mesh(&mut self, m: &Mesh, span: std::ops::Range<usize>) -> Result<u32> {
+        let base = self.path.parent().unwrap_or(Path::new("."));
+        let file = base.join(&m.file);
+        let key = std::fs::canonicalize(&file).unwrap_or_else(|_| file.clone());
+        if let Some(&id) = self.mesh_ids.get(&key) {
+            return Ok(id);
+        }
+        if !file.is_file() {
+            return Err(self
+                .error(
+                    span,
+                    format!("mesh file `{}` not found", file.display()),
+                    "this mesh",
+                )
+                .with_help("the path is relative to the scene file's folder")
+                .into());
+        }
+        let mut asset = mesh::load_obj(&file)?;
+        if !m.smooth {
+            asset.normals = None;
+        }
+        let id = self.meshes.len() as u32;
+        self.mesh_material_base.push(self.materials.len() as u32);
+        self.materials.extend(asset.materials.iter().copied());
+        self.material_names
+            .extend(asset.material_names.iter().map(|_| String::new()));
+        self.meshes.push(asset);
+        self.mesh_ids.insert(key, id);
+        Ok(id)
+    }
+}
+
+/// The word a component is written with in a scene file.
+fn component_word(c: &Component) -> &'static str {
+    match c {
+        Component::Name(_) => "Name",
+        Component::Transform(_) => "Transform",
+        Component::Sphere(_) => "Sphere",
+        Component::Plane(_) => "Plane",
+        Component::Cuboid(_) => "Cuboid",
+        Component::Triangle(_) => "Triangle",
+        Component::Mesh(_) => "Mesh",
+        Component::Material(_) => "Material",
+        Component::PointLight(_) => "PointLight",
+        Component::DirectionalLight(_) => "DirectionalLight",
+        Component::SpotLight(_) => "SpotLight",
+        Component::Camera(_) => "Camera",
+    }
+}
+
+/// Byte offsets of every identifier directly followed by `(`, outside strings and comments.
+fn component_occurrences(source: &str) -> HashMap<&str, Vec<usize>> {
+    let bytes = source.as_bytes();
+    let mut out: HashMap<&str, Vec<usize>> = HashMap::new();
+    let mut i = 0;
+    while i < bytes.len() {
+        match bytes[i] {
+            b'"' => {
+                i += 1;
+                while i < bytes.len() && bytes[i] != b'"' {
+                    i += if bytes[i] == b'\\' { 2 } else { 1 };
+                }
+                i += 1;
+            }
+            b'/' if bytes.get(i + 1) == Some(&b'/') => {
+                while i < bytes.len() && bytes[i] != b'\n' {
+                    i += 1;
+                }
+            }
+            b'/' if bytes.get(i + 1) == Some(&b'*') => {
+                i += 2;
+                while i + 1 < bytes.len() && !(bytes[i] == b'*' && bytes[i + 1] == b'/') {
+                    i += 1;
+                }
+                i += 2;
+            }
+            c if c.is_ascii_alphabetic() || c == b'_' => {
+                let start = i;
+                while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
+                    i += 1;
+                }
+                let mut j = i;
+                while j < bytes.len() && bytes[j].is_ascii_whitespace() {
+                    j += 1;
+                }
+                if bytes.get(j) == Some(&b'(') {
+                    out.entry(&source[start..i]).or_default().push(start);
+                }
+            }
+            _ => i += 1,
+        }
+    }
+    out
+}
+
+/// Offset of `word` as a whole identifier, outside strings (first occurrence).
+fn find_word(source: &str, word: &str) -> Option<usize> {
+    source.match_indices(word).map(|(i, _)| i).find(|&i| {
+        let before = source[..i].chars().next_back();
+        let after = source[i + word.len()..].chars().next();
+        !before.is_some_and(|c| c.is_alphanumeric() || c == '_')
+            && !after.is_some_and(|c| c.is_alphanumeric() || c == '_')
+    })
+}
+
+/// The largest image feny will allocate term buffers for, in pixels (16k × 16k).
+pub const MAX_PIXELS: u64 = 16384 * 16384;
+
+/// Checks width, height and samples; `source` locates the offending setting.
+fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
+    let at = |key: &str| find_word(source, key).map_or(0..0, |i| i..i + key.len());
+    if let Err(message) = check_resolution(s.width, s.height) {
+        let key = if s.width == 0 || (s.height != 0 && s.width >= s.height) {
+            "width"
+        } else {
+            "height"
+        };
+        return Err(
+            Diagnostic::at_bytes(path, source, at(key), message, "this setting")
+                .with_help("lower width and height (at most 16384 × 16384 pixels)")
+                .into(),
+        );
+    }
+    if s.samples == 0 {
+        return Err(Diagnostic::at_bytes(
+            path,
+            source,
+            at("samples"),
+            "samples must be at least 1",
+            "here",
+        )
+        .into());
+    }
+    Ok(())
+}
+
+/// Whether an image of `width × height` can be rendered (non-zero, and term buffers that fit).
+pub fn check_resolution(width: u32, height: u32) -> std::result::Result<(), String> {
+    if width == 0 || height == 0 {
+        return Err(format!(
+            "resolution {width} × {height} is empty: width and height must be at least 1"
+        ));
+    }
+    let pixels = u64::from(width) * u64::from(height);
+    if pixels > MAX_PIXELS {
+        return Err(format!(
+            "resolution {width} × {height} ({pixels} pixels) is too large to allocate: each term buffer would need {:.1} GiB",
+            pixels as f64 * 12.0 / (1u64 << 30) as f64
+        ));
+    }
+    Ok(())
+}
+
+/// The `(` that the `)` at byte `close` closes (ignoring strings and comments is not needed
+/// for the numeric tuples this is used on).
+fn matching_open_paren(source: &str, close: usize) -> Option<usize> {
+    let mut depth = 0usize;
+    for (i, c) in source[..=close].char_indices().rev() {
+        match c {
+            ')' => depth += 1,
+            '(' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(i);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}
+
+/// A ron parse error as a located diagnostic, with a "did you mean" for misspelt names.
+fn ron_diagnostic(path: &Path, source: &str, e: &ron::error::SpannedError) -> Diagnostic {
+    use ron::Error as E;
+    let start = (e.span.start.line, e.span.start.col);
+    let end = (e.span.end.line, e.span.end.col);
+    let (label, help): (&str, Option<String>) = match &e.code {
+        E::NoSuchStructField {
+            expected, found, ..
+        } => (
+            "unknown field",
+            nearest(found, expected.iter().copied()).map(|n| format!("did you mean `{n}`?")),
+        ),
+        E::NoSuchEnumVariant {
+            expected, found, ..
+        } => (
+            "unknown name",
+            nearest(found, expected.iter().copied()).map(|n| format!("did you mean `{n}`?")),
+        ),
+        E::MissingStructField { field, .. } => ("incomplete", Some(format!("add `{field}: ...`"))),
+        E::ExpectedDifferentLength { .. } => ("wrong number of values", None),
+        E::Message(_) => ("invalid value", None),
+        _ => ("here", None),
+    };
+    let mut d = Diagnostic::at_position(path, source, start, end, e.code.to_string(), label);
+    // ron reports a bad tuple value (e.g. a Vec3) at its closing parenthesis: widen the span to
+    // the whole tuple so the caret underlines the value.
+    if source[d.span.start..].starts_with(')') {
+        if let Some(open) = matching_open_paren(source, d.span.start) {
+            d = Diagnostic::at_bytes(path, source, open..d.span.start + 1, d.message, d.label);
+        }
+    }
+    if let Some(h) = help {
+        d = d.with_help(h);
+    }
+    d
+}

@@ -1,0 +1,445 @@
+//! Stage 5: hits → shading terms.
+//!
+//! Every sample's colour is kept split into *term slots*: background, emission, global ambient,
+//! then for each light its ambient, diffuse and specular. A slot includes whatever reaches the
+//! eye through reflections and refractions (ray-tracing mode), so the slots add up to the image
+//! and each light's three slots carry its whole contribution, which is what makes exact
+//! relighting possible.
+
+pub mod lighting;
+
+use glam::Vec3;
+
+use crate::accel::Ray;
+use crate::flat::{FlatScene, ObjectShape};
+use crate::scene::{Material, Mode};
+use crate::trace::{self, SceneHit};
+use lighting::SurfacePoint;
+
+/// Slot of rays that hit nothing.
+pub const BACKGROUND: usize = 0;
+/// Slot of `k_e`.
+pub const EMISSION: usize = 1;
+/// Slot of `k_a * I_ga`.
+pub const GLOBAL_AMBIENT: usize = 2;
+/// Slots before the per-light ones.
+pub const FIXED_SLOTS: usize = 3;
+
+/// Which of a light's three terms.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LightTerm {
+    /// `k_a * I_la` (attenuated).
+    Ambient = 0,
+    /// `k_d * I_ld · max(0, n·L)`.
+    Diffuse = 1,
+    /// `k_s * I_ls · spec`.
+    Specular = 2,
+}
+
+/// The slot of light `light`'s `term`.
+#[inline]
+pub const fn light_slot(light: usize, term: LightTerm) -> usize {
+    FIXED_SLOTS + 3 * light + term as usize
+}
+
+/// The number of slots for `lights` lights.
+pub const fn slot_count(lights: usize) -> usize {
+    FIXED_SLOTS + 3 * lights
+}
+
+/// A sample's auxiliary values at the first hit (AOVs).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FirstHit {
+    /// Distance from the eye to the first hit (`+∞` on a miss).
+    pub depth: f32,
+    /// World-space shading normal facing the viewer (zero on a miss).
+    pub normal: Vec3,
+    /// `k_d` of the first hit (zero on a miss).
+    pub albedo: Vec3,
+    /// The entity index of the first hit (`u32::MAX` on a miss).
+    pub object: u32,
+}
+
+impl Default for FirstHit {
+    fn default() -> Self {
+        FirstHit {
+            depth: f32::INFINITY,
+            normal: Vec3::ZERO,
+            albedo: Vec3::ZERO,
+            object: u32::MAX,
+        }
+    }
+}
+
+/// Where a sample's light came from, besides its term split: the share that reached the eye
+/// through the first reflection, and through the first refraction.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PathSplit {
+    /// Arrived via a mirror reflection at the first hit.
+    pub reflected: Vec3,
+    /// Arrived via a refraction at the first hit.
+    pub refracted: Vec3,
+}
+
+/// Shading statistics of one tile or frame (for `--stats`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RayCounts {
+    /// Camera rays.
+    pub primary: u64,
+    /// Shadow rays.
+    pub shadow: u64,
+    /// Reflected and refracted rays.
+    pub secondary: u64,
+}
+
+impl RayCounts {
+    /// Adds another count.
+    pub fn add(&mut self, o: &RayCounts) {
+        self.primary += o.primary;
+        self.shadow += o.shadow;
+        self.secondary += o.secondary;
+    }
+}
+
+/// Everything a shaded point needs: geometry and material.
+#[derive(Debug, Clone, Copy)]
+pub struct Surface {
+    /// Position, normal (facing the ray), view vector.
+    pub point: SurfacePoint,
+    /// Geometric normal facing the ray (for ray offsets).
+    pub geometric_normal: Vec3,
+    /// Whether the ray arrived from the back of the surface (inside a closed object).
+    pub entering: bool,
+    /// The material.
+    pub material: Material,
+    /// Conservative absolute error bound of `point.position`, per axis.
+    pub error: Vec3,
+}
+
+/// Reconstructs the surface at a hit from the flat scene.
+pub fn surface_at(scene: &FlatScene, ray: &Ray, hit: &SceneHit) -> Surface {
+    let object = &scene.objects[hit.object as usize];
+    let position = ray.origin + hit.t * ray.dir;
+    let local = if object.identity {
+        position
+    } else {
+        object.to_object.transform_point3(position)
+    };
+    let mut material_index = object.material;
+    let (geometric, shading) = match object.shape {
+        ObjectShape::Sphere { .. } => (local, local),
+        ObjectShape::Plane { normal, .. } => (normal, normal),
+        ObjectShape::Cuboid { half } => {
+            let n = trace::shapes::cuboid_normal(local, half);
+            (n, n)
+        }
+        ObjectShape::Triangle { corners } => {
+            let n = (corners[1] - corners[0]).cross(corners[2] - corners[0]);
+            (n, n)
+        }
+        ObjectShape::Mesh { mesh } => {
+            let m = &scene.meshes[mesh as usize];
+            let tri = m.triangles[hit.prim as usize];
+            let face = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+            if material_index == u32::MAX {
+                material_index = m.triangle_materials[hit.prim as usize];
+            }
+            let smooth = m.normals.as_ref().map_or(face, |normals| {
+                let n = normals[hit.prim as usize];
+                let s = (1.0 - hit.u - hit.v) * n[0] + hit.u * n[1] + hit.v * n[2];
+                if s.length_squared() > 0.0 { s } else { face }
+            });
+            (face, smooth)
+        }
+    };
+    if material_index == u32::MAX {
+        material_index = (scene.materials.len() - 1) as u32;
+    }
+    let to_world = |n: Vec3| {
+        let n = if object.identity {
+            n
+        } else {
+            object.normal_to_world * n
+        };
+        n.normalize_or_zero()
+    };
+    let mut geometric_normal = to_world(geometric);
+    let mut normal = to_world(shading);
+    let to_viewer = (-ray.dir).normalize_or_zero();
+    // Two-sided surfaces: face the normals toward the incoming ray.
+    let entering = geometric_normal.dot(to_viewer) >= 0.0;
+    if !entering {
+        geometric_normal = -geometric_normal;
+    }
+    if normal.dot(geometric_normal) < 0.0 {
+        normal = -normal;
+    }
+    // The hit point's rounding error: a few ulps of its magnitude and of the distance travelled
+    // (pbrt-v4 §6.8 bounds intersection error the same way, as γ_n·|p|). Offsetting secondary
+    // rays by this along the normal avoids self-intersection without a scene-scale epsilon.
+    let error =
+        (position.abs() + (hit.t * ray.dir).abs() + ray.origin.abs()) * (32.0 * f32::EPSILON);
+    Surface {
+        point: SurfacePoint {
+            position,
+            normal,
+            to_viewer,
+        },
+        geometric_normal,
+        entering,
+        material: scene.materials[material_index as usize],
+        error,
+    }
+}
+
+/// A point moved off the surface by its error bound, to the side of `direction`.
+#[inline]
+pub fn offset_origin(surface: &Surface, direction: Vec3) -> Vec3 {
+    let n = surface.geometric_normal;
+    let distance = surface.error.dot(n.abs()) * 2.0 + f32::MIN_POSITIVE;
+    let offset = n * distance;
+    if direction.dot(n) >= 0.0 {
+        surface.point.position + offset
+    } else {
+        surface.point.position - offset
+    }
+}
+
+/// Adds `weight · value` to a slot, and to the path split bucket of the current path.
+struct Accumulator<'a> {
+    slots: &'a mut [Vec3],
+    split: &'a mut PathSplit,
+    counts: &'a mut RayCounts,
+}
+
+/// Which first-bounce branch a contribution belongs to.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Branch {
+    Direct,
+    Reflected,
+    Refracted,
+}
+
+impl Accumulator<'_> {
+    #[inline]
+    fn add(&mut self, slot: usize, branch: Branch, value: Vec3) {
+        self.slots[slot] += value;
+        match branch {
+            Branch::Direct => {}
+            Branch::Reflected => self.split.reflected += value,
+            Branch::Refracted => self.split.refracted += value,
+        }
+    }
+}
+
+/// Shades one camera sample whose first hit (if any) is already known, adding its terms to
+/// `slots` (length [`slot_count`]) and returning its AOVs.
+pub fn shade_sample(
+    scene: &FlatScene,
+    ray: &Ray,
+    hit: Option<SceneHit>,
+    slots: &mut [Vec3],
+    split: &mut PathSplit,
+    counts: &mut RayCounts,
+) -> FirstHit {
+    let mut acc = Accumulator {
+        slots,
+        split,
+        counts,
+    };
+    let Some(hit) = hit else {
+        acc.add(BACKGROUND, Branch::Direct, scene.settings.background);
+        return FirstHit::default();
+    };
+    let surface = surface_at(scene, ray, &hit);
+    let first = FirstHit {
+        depth: hit.t * ray.dir.length(),
+        normal: surface.point.normal,
+        albedo: surface.material.diffuse,
+        object: scene.objects[hit.object as usize].id,
+    };
+    shade_surface(scene, &surface, Vec3::ONE, 0, Branch::Direct, &mut acc);
+    first
+}
+
+/// Follows a secondary ray: shades what it hits (or the background) with `weight`.
+fn radiance(
+    scene: &FlatScene,
+    ray: &Ray,
+    weight: Vec3,
+    depth: u32,
+    branch: Branch,
+    acc: &mut Accumulator,
+) {
+    acc.counts.secondary += 1;
+    match trace::intersect(scene, ray) {
+        None => acc.add(BACKGROUND, branch, weight * scene.settings.background),
+        Some(hit) => {
+            let surface = surface_at(scene, ray, &hit);
+            shade_surface(scene, &surface, weight, depth, branch, acc);
+        }
+    }
+}
+
+/// The local equation at a surface, then (ray-tracing mode) Whitted's reflection and refraction.
+fn shade_surface(
+    scene: &FlatScene,
+    surface: &Surface,
+    weight: Vec3,
+    depth: u32,
+    branch: Branch,
+    acc: &mut Accumulator,
+) {
+    let m = &surface.material;
+    let model = scene.settings.specular;
+    let tracing = scene.settings.mode == Mode::Trace;
+    acc.add(EMISSION, branch, weight * m.emission);
+    acc.add(
+        GLOBAL_AMBIENT,
+        branch,
+        weight * m.ambient * scene.global_ambient,
+    );
+
+    // v_l: shadow rays toward each light, only in ray-tracing mode (and only where the light
+    // could contribute diffuse or specular at all).
+    let p = &surface.point;
+    let lights = &scene.lights;
+    let emit = |slot: u32, terms: lighting::LightTerms, acc: &mut Accumulator| {
+        let l = slot as usize;
+        acc.add(
+            light_slot(l, LightTerm::Ambient),
+            branch,
+            weight * terms.ambient,
+        );
+        acc.add(
+            light_slot(l, LightTerm::Diffuse),
+            branch,
+            weight * terms.diffuse,
+        );
+        acc.add(
+            light_slot(l, LightTerm::Specular),
+            branch,
+            weight * terms.specular,
+        );
+    };
+    for light in &lights.point {
+        let visible = !tracing || {
+            p.normal.dot(light.position - p.position) <= 0.0
+                || visible_point(scene, surface, light.position, acc)
+        };
+        emit(
+            light.slot,
+            lighting::point(light, m, p, model, visible),
+            acc,
+        );
+    }
+    for light in &lights.directional {
+        let visible = !tracing || {
+            p.normal.dot(light.to_light) <= 0.0
+                || visible_direction(scene, surface, light.to_light, acc)
+        };
+        emit(
+            light.slot,
+            lighting::directional(light, m, p, model, visible),
+            acc,
+        );
+    }
+    for light in &lights.spot {
+        let visible = !tracing || {
+            p.normal.dot(light.position - p.position) <= 0.0
+                || visible_point(scene, surface, light.position, acc)
+        };
+        emit(light.slot, lighting::spot(light, m, p, model, visible), acc);
+    }
+
+    if !tracing || depth >= scene.settings.max_depth {
+        return;
+    }
+    // Whitted: C += k_r * C(reflected) + k_t * C(refracted).
+    let first_branch = |b: Branch| if depth == 0 { b } else { branch };
+    let incoming = -p.to_viewer;
+    let n = p.normal;
+    let reflect_dir = incoming - 2.0 * incoming.dot(n) * n;
+    let mut reflect_weight = m.reflectivity;
+    if m.transparency != Vec3::ZERO {
+        // Snell's law with η = ior inside, 1 outside; `entering` says which side we are on.
+        let eta = if surface.entering { 1.0 / m.ior } else { m.ior };
+        let cos_i = -incoming.dot(n);
+        let sin2_t = eta * eta * (1.0 - cos_i * cos_i).max(0.0);
+        if sin2_t > 1.0 {
+            // Total internal reflection: the refracted share goes into the reflection.
+            reflect_weight += m.transparency;
+        } else {
+            let cos_t = (1.0 - sin2_t).sqrt();
+            let dir = (eta * incoming + (eta * cos_i - cos_t) * n).normalize_or_zero();
+            let ray = Ray {
+                origin: offset_origin(surface, dir),
+                dir,
+                t_min: 0.0,
+                t_max: f32::INFINITY,
+            };
+            radiance(
+                scene,
+                &ray,
+                weight * m.transparency,
+                depth + 1,
+                first_branch(Branch::Refracted),
+                acc,
+            );
+        }
+    }
+    if reflect_weight != Vec3::ZERO {
+        let dir = reflect_dir.normalize_or_zero();
+        let ray = Ray {
+            origin: offset_origin(surface, dir),
+            dir,
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        };
+        radiance(
+            scene,
+            &ray,
+            weight * reflect_weight.min(Vec3::ONE),
+            depth + 1,
+            first_branch(Branch::Reflected),
+            acc,
+        );
+    }
+}
+
+/// Whether nothing opaque lies between the surface and a light at `position`.
+fn visible_point(
+    scene: &FlatScene,
+    surface: &Surface,
+    position: Vec3,
+    acc: &mut Accumulator,
+) -> bool {
+    acc.counts.shadow += 1;
+    let origin = offset_origin(surface, position - surface.point.position);
+    let dir = position - origin;
+    // t in (0, 1) spans the segment to the light; stop just short of the light itself.
+    let ray = Ray {
+        origin,
+        dir,
+        t_min: 0.0,
+        t_max: 1.0 - 1e-4,
+    };
+    !trace::occluded(scene, &ray)
+}
+
+/// Whether nothing opaque lies in the direction of a directional light.
+fn visible_direction(
+    scene: &FlatScene,
+    surface: &Surface,
+    to_light: Vec3,
+    acc: &mut Accumulator,
+) -> bool {
+    acc.counts.shadow += 1;
+    let ray = Ray {
+        origin: offset_origin(surface, to_light),
+        dir: to_light,
+        t_min: 0.0,
+        t_max: f32::INFINITY,
+    };
+    !trace::occluded(scene, &ray)
+}

@@ -1,0 +1,219 @@
+//! Stage 4: rays and hits over the flat scene.
+//!
+//! Closest-hit and any-hit queries, for single rays and for 8-ray packets (structure of arrays
+//! with an active mask), over the top-level BVH of objects, each object's bottom-level BVH
+//! (meshes) or analytic test, and the infinite planes. Packets and single rays return identical
+//! hits: both run the same per-lane arithmetic.
+
+pub mod shapes;
+
+use glam::{Affine3A, Vec3};
+
+use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
+use crate::flat::{FlatScene, Object, ObjectShape};
+
+/// The nearest hit of a ray in the scene.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SceneHit {
+    /// Distance along the ray, in units of the ray direction's length.
+    pub t: f32,
+    /// Index into `FlatScene::objects`.
+    pub object: u32,
+    /// Triangle index within a mesh (0 for analytic shapes).
+    pub prim: u32,
+    /// Barycentric u (triangles).
+    pub u: f32,
+    /// Barycentric v (triangles).
+    pub v: f32,
+}
+
+/// Lane `l` of a packet as a single ray.
+#[inline]
+pub fn lane(p: &RayPacket, l: usize) -> Ray {
+    Ray {
+        origin: Vec3::new(p.origin[0][l], p.origin[1][l], p.origin[2][l]),
+        dir: Vec3::new(p.dir[0][l], p.dir[1][l], p.dir[2][l]),
+        t_min: p.t_min[l],
+        t_max: p.t_max[l],
+    }
+}
+
+/// Writes a single ray into lane `l` of a packet (the active mask is not changed).
+#[inline]
+pub fn set_lane(p: &mut RayPacket, l: usize, r: &Ray) {
+    for axis in 0..3 {
+        p.origin[axis][l] = r.origin[axis];
+        p.dir[axis][l] = r.dir[axis];
+    }
+    p.t_min[l] = r.t_min;
+    p.t_max[l] = r.t_max;
+}
+
+/// A ray moved into an object's space (direction not renormalised, so `t` carries over).
+#[inline]
+fn to_object(object: &Object, ray: &Ray) -> Ray {
+    if object.identity {
+        return *ray;
+    }
+    Ray {
+        origin: transform_point(&object.to_object, ray.origin),
+        dir: object.to_object.matrix3.mul_vec3(ray.dir),
+        ..*ray
+    }
+}
+
+#[inline]
+fn transform_point(m: &Affine3A, p: Vec3) -> Vec3 {
+    m.transform_point3(p)
+}
+
+/// Closest hit of `ray` with one object, within `(t_min, t_max)`.
+#[inline]
+pub fn intersect_object(scene: &FlatScene, index: u32, ray: &Ray) -> Option<SceneHit> {
+    let object = &scene.objects[index as usize];
+    let local = to_object(object, ray);
+    let analytic = |t: Option<f32>| {
+        t.map(|t| SceneHit {
+            t,
+            object: index,
+            prim: 0,
+            u: 0.0,
+            v: 0.0,
+        })
+    };
+    match object.shape {
+        ObjectShape::Sphere { radius } => analytic(shapes::sphere(&local, radius)),
+        ObjectShape::Plane { normal, offset } => analytic(shapes::plane(&local, normal, offset)),
+        ObjectShape::Cuboid { half } => analytic(shapes::cuboid(&local, half)),
+        ObjectShape::Triangle { corners } => {
+            intersect_triangle(&local, corners[0], corners[1], corners[2]).map(|(t, u, v)| {
+                SceneHit {
+                    t,
+                    object: index,
+                    prim: 0,
+                    u,
+                    v,
+                }
+            })
+        }
+        ObjectShape::Mesh { mesh } => {
+            scene.meshes[mesh as usize]
+                .bvh
+                .intersect(&local)
+                .map(|h| SceneHit {
+                    t: h.t,
+                    object: index,
+                    prim: h.prim,
+                    u: h.u,
+                    v: h.v,
+                })
+        }
+    }
+}
+
+/// Any hit of `ray` with one object that blocks shadows.
+#[inline]
+fn occludes(scene: &FlatScene, index: u32, ray: &Ray) -> bool {
+    let object = &scene.objects[index as usize];
+    if !object.opaque {
+        return false;
+    }
+    match object.shape {
+        ObjectShape::Mesh { mesh } => scene.meshes[mesh as usize]
+            .bvh
+            .occluded(&to_object(object, ray)),
+        _ => intersect_object(scene, index, ray).is_some(),
+    }
+}
+
+/// The closest hit of a ray in the scene.
+pub fn intersect(scene: &FlatScene, ray: &Ray) -> Option<SceneHit> {
+    let mut best: Option<SceneHit> = None;
+    let mut r = *ray;
+    scene
+        .tlas
+        .intersect(&mut r, |item, r| match intersect_object(scene, item, r) {
+            Some(hit) => {
+                r.t_max = hit.t;
+                best = Some(hit);
+                true
+            }
+            None => false,
+        });
+    for index in scene.first_plane..scene.objects.len() {
+        if let Some(hit) = intersect_object(scene, index as u32, &r) {
+            r.t_max = hit.t;
+            best = Some(hit);
+        }
+    }
+    best
+}
+
+/// Whether anything opaque lies on the ray within `(t_min, t_max)` (shadow rays).
+pub fn occluded(scene: &FlatScene, ray: &Ray) -> bool {
+    (scene.first_plane..scene.objects.len()).any(|i| occludes(scene, i as u32, ray))
+        || scene.tlas.occluded(ray, |item, r| occludes(scene, item, r))
+}
+
+/// Closest hits of up to 8 rays (lanes set in `rays.active`); `hits[l]` is `None` for misses
+/// and inactive lanes. Identical to calling [`intersect`] per lane.
+pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
+    *hits = [None; 8];
+    let mut packet = *rays;
+    scene
+        .tlas
+        .intersect_packet(&mut packet, |item, packet, lanes| {
+            let object = &scene.objects[item as usize];
+            if let ObjectShape::Mesh { mesh } = object.shape {
+                // Whole packet through the mesh's BVH, in object space.
+                let mut local = *packet;
+                local.active = lanes;
+                if !object.identity {
+                    for l in 0..PACKET_LANES {
+                        if lanes & (1 << l) != 0 {
+                            let r = to_object(object, &lane(packet, l));
+                            set_lane(&mut local, l, &r);
+                        }
+                    }
+                }
+                let mut found = HitPacket::default();
+                scene.meshes[mesh as usize]
+                    .bvh
+                    .intersect_packet(&local, &mut found);
+                for l in 0..PACKET_LANES {
+                    if lanes & (1 << l) != 0
+                        && found.prim[l] != u32::MAX
+                        && found.t[l] < packet.t_max[l]
+                    {
+                        packet.t_max[l] = found.t[l];
+                        hits[l] = Some(SceneHit {
+                            t: found.t[l],
+                            object: item,
+                            prim: found.prim[l],
+                            u: found.u[l],
+                            v: found.v[l],
+                        });
+                    }
+                }
+            } else {
+                for l in 0..PACKET_LANES {
+                    if lanes & (1 << l) != 0
+                        && let Some(hit) = intersect_object(scene, item, &lane(packet, l))
+                    {
+                        packet.t_max[l] = hit.t;
+                        hits[l] = Some(hit);
+                    }
+                }
+            }
+        });
+    for index in scene.first_plane..scene.objects.len() {
+        for l in 0..PACKET_LANES {
+            if packet.active & (1 << l) != 0
+                && let Some(hit) = intersect_object(scene, index as u32, &lane(&packet, l))
+            {
+                packet.t_max[l] = hit.t;
+                hits[l] = Some(hit);
+            }
+        }
+    }
+}
