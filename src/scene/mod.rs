@@ -528,9 +528,45 @@ fn ron_diagnostic(path: &Path, source: &str, e: &ron::error::SpannedError) -> Di
         E::MissingStructField { field, .. } => ("incomplete", Some(format!("add `{field}: ...`"))),
         E::ExpectedDifferentLength { .. } => ("wrong number of values", None),
         E::Message(_) => ("invalid value", None),
-        _ => ("here", None),
+        E::ExpectedFloat => ("expected a number here", None),
+        E::ExpectedInteger => (
+            "expected a whole number here",
+            Some("this field takes an integer, e.g. `8`, not `8.5`".into()),
+        ),
+        E::ExpectedBoolean => ("expected `true` or `false`", None),
+        E::ExpectedString => (
+            "expected a quoted string",
+            Some("names and file paths are written in double quotes".into()),
+        ),
+        E::Eof => (
+            "the file ends here",
+            Some("a parenthesis or bracket opened earlier is not closed".into()),
+        ),
+        _ => (
+            "here",
+            Some("check the line before for a missing comma, parenthesis or bracket".into()),
+        ),
     };
     let mut d = Diagnostic::at_position(path, source, start, end, e.code.to_string(), label);
+    // ron's span may start at the blank before the value: point at the value itself.
+    let skipped = source[d.span.start..d.span.end]
+        .len()
+        .saturating_sub(source[d.span.start..d.span.end].trim_start().len());
+    if skipped > 0
+        && source[d.span.start + skipped..]
+            .chars()
+            .next()
+            .is_some_and(|c| !c.is_whitespace())
+    {
+        let end = d.span.end.max(d.span.start + skipped + 1);
+        d = Diagnostic::at_bytes(
+            path,
+            source,
+            d.span.start + skipped..end,
+            d.message,
+            d.label,
+        );
+    }
     // ron reports a bad tuple value (e.g. a Vec3) at its closing parenthesis: widen the span to
     // the whole tuple so the caret underlines the value.
     if source[d.span.start..].starts_with(')') {
