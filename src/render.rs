@@ -60,8 +60,8 @@ pub fn sample_offset(x: u32, y: u32, k: u32, n: u32) -> (f64, f64) {
     let rows = n.div_ceil(columns);
     let (cx, cy) = (k % columns, k / columns);
     let h = hash3(x, y, k);
-    let jx = f64::from((h & 0xffff) as u32) / 65536.0;
-    let jy = f64::from((h >> 16) as u32) / 65536.0;
+    let jx = f64::from(h & 0xffff) / 65536.0;
+    let jy = f64::from(h >> 16) / 65536.0;
     (
         (f64::from(cx) + jx) / f64::from(columns),
         (f64::from(cy) + jy) / f64::from(rows),

@@ -57,7 +57,6 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
         single_index: false,
         ignore_points: true,
         ignore_lines: true,
-        ..Default::default()
     };
     let base = path.parent().unwrap_or(Path::new("."));
     let (models, materials) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl| {

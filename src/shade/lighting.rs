@@ -195,6 +195,7 @@ pub fn spot(
 }
 
 #[cfg(test)]
+#[allow(clippy::excessive_precision, reason = "the spec's worked values, digit for digit")]
 mod tests {
     //! The worked values of `spec/lighting.md`.
     use super::*;

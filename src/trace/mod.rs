@@ -155,6 +155,7 @@ pub fn occluded(scene: &FlatScene, ray: &Ray) -> bool {
         || scene.tlas.occluded(ray, |item, r| occludes(scene, item, r))
 }
 
+#[allow(clippy::needless_range_loop, reason = "a lane indexes several SoA arrays at once")]
 /// Closest hits of up to 8 rays (lanes set in `rays.active`); `hits[l]` is `None` for misses
 /// and inactive lanes. Identical to calling [`intersect`] per lane.
 pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
