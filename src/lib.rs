@@ -31,9 +31,11 @@
 #![warn(missing_docs)]
 
 pub mod accel;
+pub mod anim;
 pub mod error;
 pub mod film;
 pub mod flat;
+pub mod frames;
 pub mod render;
 pub mod scene;
 pub mod shade;

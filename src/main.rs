@@ -73,6 +73,21 @@ struct RenderArgs {
     /// No progress bar and no summary line.
     #[arg(short, long)]
     quiet: bool,
+    /// Render an animation's frames, e.g. `0..=119` or `0..120`; the output (and --terms)
+    /// must then contain `#`s, replaced by the zero-padded frame index (`frame_####.png`).
+    /// Default with a `#` output: the scene's `frames`, `duration` or last keyframe.
+    #[arg(long, value_name = "RANGE")]
+    frames: Option<String>,
+    /// Skip frames whose output file already exists (complete: files are written atomically).
+    #[arg(long)]
+    resume: bool,
+    /// Render only frames with `index % N == K` (K in 0..N), e.g.
+    /// `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`.
+    #[arg(long, value_name = "K/N")]
+    shard: Option<String>,
+    /// Render a still of an animated scene at this time in seconds (default 0).
+    #[arg(long, value_name = "SECONDS")]
+    time: Option<f32>,
 }
 
 fn main() -> ExitCode {
@@ -117,8 +132,18 @@ fn settings_with_overrides(scene: &Scene, args: &RenderArgs) -> Result<Settings>
 }
 
 fn render_command(args: &RenderArgs) -> Result<()> {
+    if args.frames.is_some() || args.shard.is_some() || feny::frames::is_pattern(&args.output) {
+        return sequence_command(args);
+    }
     let started = Instant::now();
-    let scene = scene::load(&args.scene)?;
+    let mut scene = scene::load(&args.scene)?;
+    let time = args.time.unwrap_or(0.0);
+    if !time.is_finite() {
+        return Err(Error::Usage(
+            "--time must be a finite number of seconds".into(),
+        ));
+    }
+    feny::anim::animate_scene(&mut scene, time);
     let settings = settings_with_overrides(&scene, args)?;
     film::atomic::check_writable(&args.output)?;
     if let Some(prefix) = &args.terms {
@@ -156,6 +181,97 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     }
     if args.stats {
         print_stats(&stats, setup, write_time);
+    }
+    Ok(())
+}
+
+/// `feny render --frames ...`: an animation as a sequence of images.
+fn sequence_command(args: &RenderArgs) -> Result<()> {
+    use feny::frames::{self, SequenceOptions, Shard};
+    if !frames::is_pattern(&args.output) {
+        return Err(Error::Usage(format!(
+            "rendering frames needs an output pattern with #s for the frame index, e.g. `-o out/frame_####.png` (got `{}`)",
+            args.output.display()
+        )));
+    }
+    if let Some(prefix) = &args.terms
+        && !frames::is_pattern(prefix)
+    {
+        return Err(Error::Usage(
+            "with frames, --terms PREFIX needs #s for the frame index too, e.g. `--terms out/terms_####`".into(),
+        ));
+    }
+    if args.time.is_some() {
+        return Err(Error::Usage(
+            "--time renders a still; with frames, each frame's time is its index / fps".into(),
+        ));
+    }
+    let shard = match &args.shard {
+        Some(s) => Shard::parse(s).map_err(Error::Usage)?,
+        None => Shard::ALL,
+    };
+    let mut scene = scene::load(&args.scene)?;
+    let settings = settings_with_overrides(&scene, args)?;
+    let range = match &args.frames {
+        Some(r) => feny::anim::FrameRange::parse(r).map_err(|m| Error::Usage(format!("--frames: {m}")))?,
+        None => frames::default_range(&scene).ok_or_else(|| {
+            Error::Usage("the scene has no animation length: give --frames, e.g. `--frames 0..=119`, or set `frames` or `duration` in its settings".into())
+        })?,
+    };
+    let options = SequenceOptions {
+        range,
+        shard,
+        resume: args.resume,
+        output: args.output.clone(),
+        render: RenderOptions {
+            threads: args.threads,
+            packets: !args.no_packets,
+        },
+    };
+    let planned = frames::shard_frames(range, shard).len() as u64;
+    let bar = progress_bar(args.quiet, planned);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} frames [{bar:40}] {pos}/{len}, {per_sec}, ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let terms = args.terms.clone();
+    let encoding = settings.encoding;
+    let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
+        // Terms first, the main image last: its existence marks the frame complete.
+        if let Some(prefix) = &terms {
+            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
+        }
+        film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
+    };
+    let mut sized = false;
+    let report =
+        frames::render_sequence(&mut scene, settings, &options, write, |t, done, todo| {
+            if !sized {
+                bar.set_length(todo as u64);
+                sized = true;
+            }
+            bar.set_position(done as u64);
+            bar.set_message(format!(
+                "frame {} in {:.0} ms",
+                t.frame,
+                t.total().as_secs_f64() * 1e3
+            ));
+        })?;
+    bar.finish_and_clear();
+    if !args.quiet {
+        eprintln!(
+            "{}
+  → {} (frames {range}, shard {}/{})",
+            report.summary(&settings),
+            args.output.display(),
+            shard.index,
+            shard.count
+        );
+    }
+    if args.stats {
+        print!("{}", report.stats_lines());
     }
     Ok(())
 }

@@ -429,6 +429,7 @@ fn default_fov() -> f32 {
 
 /// One entry of an entity's component list in a scene file.
 #[derive(Debug, Clone, Deserialize)]
+#[allow(clippy::large_enum_variant, reason = "parsed once per entity, then moved into the world")]
 #[serde(deny_unknown_fields)]
 pub enum Component {
     /// See [`Name`].
@@ -455,4 +456,6 @@ pub enum Component {
     SpotLight(SpotLight),
     /// See [`Camera`].
     Camera(Camera),
+    /// See [`crate::anim::Animation`]: keyframed tracks of the entity's other components.
+    Animation(crate::anim::Animation),
 }

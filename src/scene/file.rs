@@ -104,6 +104,25 @@ pub struct Settings {
     /// Trace mode: the deepest reflection/refraction bounce. Default 5.
     #[serde(default = "default_max_depth")]
     pub max_depth: u32,
+    /// Animation: frames per second, > 0; frame `n` is at time `n / fps` seconds. Default 24.
+    #[serde(default = "default_fps", deserialize_with = "validate::positive")]
+    pub fps: f32,
+    /// Animation: the frames a sequence renders when `--frames` is not given, e.g.
+    /// `"0..=119"` or `"0..120"`. Default: none (then `duration`).
+    #[serde(default, deserialize_with = "crate::anim::frame_range")]
+    pub frames: Option<crate::anim::FrameRange>,
+    /// Animation: the length in seconds, > 0; the default frame range is then
+    /// `0..round(duration · fps)`. Default: none (then the last keyframe's time).
+    #[serde(default, deserialize_with = "positive_option")]
+    pub duration: Option<f32>,
+}
+
+fn default_fps() -> f32 {
+    24.0
+}
+
+fn positive_option<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f32>, D::Error> {
+    validate::positive(d).map(Some)
 }
 
 fn default_width() -> u32 {
@@ -130,6 +149,9 @@ impl Default for Settings {
             encoding: Encoding::default(),
             mode: Mode::default(),
             max_depth: default_max_depth(),
+            fps: default_fps(),
+            frames: None,
+            duration: None,
         }
     }
 }

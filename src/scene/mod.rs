@@ -160,6 +160,7 @@ impl<'a> Spawner<'a> {
         let mut has_material = false;
         let mut has_transform = false;
         let mut has_name = false;
+        let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>)> = None;
         for component in components {
             let word = component_word(component);
             let span = self.next_span(word);
@@ -283,7 +284,14 @@ impl<'a> Spawner<'a> {
                     }
                     b.add(*c);
                 }
+                Component::Animation(a) => {
+                    duplicate(animation.is_some(), "Animation")?;
+                    animation = Some((a, span.clone()));
+                }
             }
+        }
+        if let Some((a, span)) = animation {
+            self.animation(&mut b, a, span)?;
         }
         if has_material && shape.is_none() {
             let span = self.occurrences.get("Material").map_or(0..0, |_| 0..0);
@@ -297,6 +305,111 @@ impl<'a> Spawner<'a> {
                 .into());
         }
         Ok(b)
+    }
+
+    /// Checks that an entity's Animation animates only components the entity has (located at
+    /// the offending field), adds a Transform for transform tracks, and gives an entity with
+    /// material tracks its own copy of its material.
+    fn animation(
+        &mut self,
+        b: &mut hecs::EntityBuilder,
+        a: &crate::anim::Animation,
+        span: std::ops::Range<usize>,
+    ) -> Result<()> {
+        let source = self.source;
+        let field = |from: usize, word: &str| -> std::ops::Range<usize> {
+            field_offset(source, from, word).map_or(span.clone(), |i| i..i + word.len())
+        };
+        let missing = |at: std::ops::Range<usize>, what: &str, help: &str| -> Error {
+            self.error(
+                at,
+                format!("this Animation animates a {what}, but its entity has none"),
+                "nothing to animate",
+            )
+            .with_help(help.to_owned())
+            .into()
+        };
+        b.add(a.clone());
+        if a.moves() && !b.has::<Transform>() {
+            b.add(Transform::default());
+        }
+        if let Some(tracks) = &a.light {
+            let at = field(span.start, "light");
+            let Some(light) = b.get::<&Light>().copied() else {
+                return Err(missing(
+                    at,
+                    "light",
+                    "put the Animation on the light's entity, or add a PointLight, DirectionalLight or SpotLight",
+                ));
+            };
+            let kind = light.kind();
+            let present: [(&str, bool, bool); 5] = [
+                // (field, animated, the light has it)
+                (
+                    "position",
+                    tracks.position.is_some(),
+                    !matches!(light, Light::Directional(_)),
+                ),
+                (
+                    "direction",
+                    tracks.direction.is_some(),
+                    matches!(light, Light::Directional(_)),
+                ),
+                (
+                    "axis",
+                    tracks.axis.is_some(),
+                    matches!(light, Light::Spot(_)),
+                ),
+                (
+                    "half_angle",
+                    tracks.half_angle.is_some(),
+                    matches!(light, Light::Spot(_)),
+                ),
+                (
+                    "attenuation",
+                    tracks.attenuation.is_some(),
+                    !matches!(light, Light::Directional(_)),
+                ),
+            ];
+            for (name, animated, has) in present {
+                if animated && !has {
+                    return Err(self
+                        .error(
+                            field(at.start, name),
+                            format!("a {kind} has no `{name}` to animate"),
+                            "not a field of this light",
+                        )
+                        .with_help(match light {
+                            Light::Directional(_) => "a DirectionalLight has direction, ambient, diffuse, specular and intensity",
+                            Light::Point(_) => "a PointLight has position, attenuation, ambient, diffuse, specular and intensity",
+                            Light::Spot(_) => "a SpotLight has position, axis, half_angle, attenuation, ambient, diffuse, specular and intensity",
+                        })
+                        .into());
+                }
+            }
+        }
+        if a.camera.is_some() && !b.has::<Camera>() {
+            return Err(missing(
+                field(span.start, "camera"),
+                "camera",
+                "put the Animation on the camera's entity",
+            ));
+        }
+        if a.material.is_some() {
+            let Some(id) = b.get::<&MaterialId>().copied() else {
+                return Err(missing(
+                    field(span.start, "material"),
+                    "material",
+                    "add a Material to the entity (a mesh's own MTL materials cannot be animated)",
+                ));
+            };
+            // Its own copy, so that animating it leaves the other users of a named material be.
+            let own = self.materials[id.0 as usize];
+            self.materials.push(own);
+            self.material_names.push(String::new());
+            b.add(MaterialId((self.materials.len() - 1) as u32));
+        }
+        Ok(())
     }
 
     fn named_material(&self, name: &str) -> Result<usize> {
@@ -382,6 +495,7 @@ fn component_word(c: &Component) -> &'static str {
         Component::DirectionalLight(_) => "DirectionalLight",
         Component::SpotLight(_) => "SpotLight",
         Component::Camera(_) => "Camera",
+        Component::Animation(_) => "Animation",
     }
 }
 
@@ -428,6 +542,17 @@ fn component_occurrences(source: &str) -> HashMap<&str, Vec<usize>> {
         }
     }
     out
+}
+
+/// Offset of the first field `word:` (a whole identifier followed by a colon) at or after
+/// byte `from`.
+fn field_offset(source: &str, from: usize, word: &str) -> Option<usize> {
+    let rest = source.get(from..)?;
+    rest.match_indices(word).map(|(i, _)| from + i).find(|&i| {
+        let before = source[..i].chars().next_back();
+        let after = source[i + word.len()..].trim_start();
+        !before.is_some_and(|c| c.is_alphanumeric() || c == '_') && after.starts_with(':')
+    })
 }
 
 /// Offset of `word` as a whole identifier, outside strings (first occurrence).
@@ -569,10 +694,10 @@ fn ron_diagnostic(path: &Path, source: &str, e: &ron::error::SpannedError) -> Di
     }
     // ron reports a bad tuple value (e.g. a Vec3) at its closing parenthesis: widen the span to
     // the whole tuple so the caret underlines the value.
-    if source[d.span.start..].starts_with(')') {
-        if let Some(open) = matching_open_paren(source, d.span.start) {
-            d = Diagnostic::at_bytes(path, source, open..d.span.start + 1, d.message, d.label);
-        }
+    if source[d.span.start..].starts_with(')')
+        && let Some(open) = matching_open_paren(source, d.span.start)
+    {
+        d = Diagnostic::at_bytes(path, source, open..d.span.start + 1, d.message, d.label);
     }
     if let Some(h) = help {
         d = d.with_help(h);

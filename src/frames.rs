@@ -1,0 +1,392 @@
+//! Frame sequences: which frames to render (range, shard, resume), where each goes (output
+//! patterns such as `out/frame_####.png`), and the per-frame loop.
+//!
+//! The scene is parsed and its meshes' BVHs are built once; then, per frame, the animation
+//! system writes the frame's values into the world, `FlatScene::extract` flattens it (objects,
+//! top-level BVH, lights, camera), the frame is rendered and written atomically. Every frame is
+//! a pure function of the scene and its index, so any subset of frames, in any order, on any
+//! number of machines, gives the same files as one run of them all.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use crate::anim::{self, FrameRange};
+use crate::error::{Error, Result};
+use crate::film::Film;
+use crate::flat::{self, FlatScene};
+use crate::render::{self, RenderOptions, RenderStats};
+use crate::scene::{Scene, Settings};
+
+/// `--shard K/N`: this process renders the frames whose index `i` has `i % N == K`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// `K`, in `0..N`.
+    pub index: u32,
+    /// `N`, >= 1.
+    pub count: u32,
+}
+
+impl Shard {
+    /// The whole range in one process (`0/1`).
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses `K/N` with `0 <= K < N`.
+    pub fn parse(text: &str) -> std::result::Result<Shard, String> {
+        let (k, n) = text.split_once('/').ok_or_else(|| {
+            format!("--shard `{text}` is not of the form K/N (e.g. 0/4: the first of 4 shards)")
+        })?;
+        let number = |s: &str, what: &str| {
+            s.trim().parse::<u32>().map_err(|_| {
+                format!(
+                    "--shard `{text}`: {what} `{}` is not a whole number >= 0",
+                    s.trim()
+                )
+            })
+        };
+        let (index, count) = (number(k, "K")?, number(n, "N")?);
+        if count == 0 {
+            return Err(format!(
+                "--shard `{text}`: N must be at least 1 (it is the number of shards)"
+            ));
+        }
+        if index >= count {
+            return Err(format!(
+                "--shard `{text}`: K must be less than N (shards are numbered 0 to {}); with Slurm, pass $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT for an array `--array=0-{}`",
+                count - 1,
+                count - 1
+            ));
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// Whether frame `frame` belongs to this shard.
+    pub fn owns(&self, frame: u32) -> bool {
+        frame % self.count == self.index
+    }
+}
+
+/// The frames of `range` that `shard` renders, in increasing order.
+pub fn shard_frames(range: FrameRange, shard: Shard) -> Vec<u32> {
+    (range.start..range.end)
+        .filter(|&f| shard.owns(f))
+        .collect()
+}
+
+/// Whether an output path is a frame pattern (its file name has a run of `#`).
+pub fn is_pattern(path: &Path) -> bool {
+    path.file_name()
+        .is_some_and(|n| n.to_string_lossy().contains('#'))
+}
+
+/// The output path of frame `frame`: the last run of `#` in the file name becomes the index,
+/// zero-padded to the run's length (`frame_####.png`, 7 → `frame_0007.png`; longer indices
+/// keep all their digits).
+pub fn frame_path(pattern: &Path, frame: u32) -> PathBuf {
+    let Some(name) = pattern
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+    else {
+        return pattern.to_path_buf();
+    };
+    let Some(end) = name.rfind('#') else {
+        return pattern.to_path_buf();
+    };
+    let start = name[..end].trim_end_matches('#').len();
+    let width = end + 1 - start;
+    let new = format!("{}{frame:0width$}{}", &name[..start], &name[end + 1..]);
+    pattern.with_file_name(new)
+}
+
+/// Removes temporary files that an interrupted run left for the given frames' outputs (the
+/// atomic writer's `.<name>.<pid>.tmp` beside each output; a live process of another shard
+/// never writes these frames). Returns how many were removed.
+pub fn remove_stale_temporaries(pattern: &Path, frames: &[u32]) -> usize {
+    let folder = match pattern.parent().filter(|p| !p.as_os_str().is_empty()) {
+        Some(p) => p.to_path_buf(),
+        None => PathBuf::from("."),
+    };
+    let wanted: std::collections::HashSet<String> = frames
+        .iter()
+        .filter_map(|&f| {
+            frame_path(pattern, f)
+                .file_name()
+                .map(|n| format!(".{}.", n.to_string_lossy()))
+        })
+        .collect();
+    let ours = format!(".{}.tmp", std::process::id());
+    let Ok(entries) = std::fs::read_dir(&folder) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(stem) = name.strip_suffix(".tmp") else {
+            continue;
+        };
+        // `.frame_0007.png.12345` → prefix `.frame_0007.png.` and a pid.
+        let Some(dot) = stem.rfind('.') else { continue };
+        let (prefix, pid) = (&stem[..=dot], &stem[dot + 1..]);
+        if name.ends_with(&ours) || pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
+            continue;
+        }
+        if wanted.contains(prefix) && std::fs::remove_file(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// What a sequence render should do.
+#[derive(Debug, Clone)]
+pub struct SequenceOptions {
+    /// The frames.
+    pub range: FrameRange,
+    /// Which of them this process renders.
+    pub shard: Shard,
+    /// Skip frames whose output file exists.
+    pub resume: bool,
+    /// Output pattern (with `#`s).
+    pub output: PathBuf,
+    /// How to render each frame.
+    pub render: RenderOptions,
+}
+
+/// Where one frame's time went.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct FrameTiming {
+    /// The frame index.
+    pub frame: u32,
+    /// The animation system (tracks → world).
+    pub animate: Duration,
+    /// `FlatScene::extract`: objects, top-level BVH, lights, camera.
+    pub extract: Duration,
+    /// Tracing and shading.
+    pub render: Duration,
+    /// Encoding and writing the files.
+    pub write: Duration,
+    /// Rays traced.
+    pub rays: u64,
+}
+
+impl FrameTiming {
+    /// The per-frame setup (animate + extract).
+    pub fn setup(&self) -> Duration {
+        self.animate + self.extract
+    }
+
+    /// Everything.
+    pub fn total(&self) -> Duration {
+        self.animate + self.extract + self.render + self.write
+    }
+}
+
+/// What a sequence render did.
+#[derive(Debug, Clone, Default)]
+pub struct SequenceReport {
+    /// Frames of this shard in the range.
+    pub planned: usize,
+    /// Frames skipped because their file existed (`--resume`).
+    pub skipped: Vec<u32>,
+    /// Stale temporary files removed (`--resume`).
+    pub stale_removed: usize,
+    /// Loading-once cost: building the mesh BVHs.
+    pub mesh_build: Duration,
+    /// One entry per rendered frame, in order.
+    pub frames: Vec<FrameTiming>,
+    /// Wall time of the loop.
+    pub elapsed: Duration,
+}
+
+impl SequenceReport {
+    /// A multi-line human summary: frame rate, and the per-frame split of setup, trace, write.
+    pub fn summary(&self, settings: &Settings) -> String {
+        let n = self.frames.len();
+        let mut out = format!(
+            "rendered {n} of {} frames ({} skipped as complete) at {}×{}, {} spp in {:.3} s: {:.2} frames/s",
+            self.planned,
+            self.skipped.len(),
+            settings.width,
+            settings.height,
+            settings.samples,
+            self.elapsed.as_secs_f64(),
+            n as f64 / self.elapsed.as_secs_f64().max(1e-9)
+        );
+        if self.stale_removed > 0 {
+            out += &format!("\nremoved {} stale temporary file(s)", self.stale_removed);
+        }
+        if n == 0 {
+            return out;
+        }
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        let stat = |f: &dyn Fn(&FrameTiming) -> Duration| {
+            let mut v: Vec<f64> = self.frames.iter().map(|t| ms(f(t))).collect();
+            v.sort_by(f64::total_cmp);
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            format!(
+                "mean {mean:8.3}  min {:8.3}  median {:8.3}  max {:8.3}",
+                v[0],
+                v[v.len() / 2],
+                v[v.len() - 1]
+            )
+        };
+        out += &format!("\n  mesh BVHs (once): {:8.3} ms", ms(self.mesh_build));
+        out += &format!("\n  per frame, ms    setup   {}", stat(&|t| t.setup()));
+        out += &format!("\n                   animate {}", stat(&|t| t.animate));
+        out += &format!("\n                   extract {}", stat(&|t| t.extract));
+        out += &format!("\n                   trace   {}", stat(&|t| t.render));
+        out += &format!("\n                   write   {}", stat(&|t| t.write));
+        out += &format!("\n                   total   {}", stat(&|t| t.total()));
+        out
+    }
+
+    /// Machine-readable lines, one per frame, then totals (`stats key=value ...`).
+    pub fn stats_lines(&self) -> String {
+        let ms = |d: Duration| d.as_secs_f64() * 1e3;
+        let mut out = String::new();
+        for t in &self.frames {
+            out += &format!(
+                "stats frame={} animate_ms={:.3} extract_ms={:.3} render_ms={:.3} write_ms={:.3} rays={}\n",
+                t.frame,
+                ms(t.animate),
+                ms(t.extract),
+                ms(t.render),
+                ms(t.write),
+                t.rays
+            );
+        }
+        let sum = |f: &dyn Fn(&FrameTiming) -> Duration| -> f64 {
+            self.frames.iter().map(|t| ms(f(t))).sum()
+        };
+        out += &format!(
+            "stats frames={} skipped={} elapsed_ms={:.3} mesh_build_ms={:.3} setup_ms_total={:.3} render_ms_total={:.3} write_ms_total={:.3} fps={:.3}\n",
+            self.frames.len(),
+            self.skipped.len(),
+            ms(self.elapsed),
+            ms(self.mesh_build),
+            sum(&|t| t.setup()),
+            sum(&|t| t.render),
+            sum(&|t| t.write),
+            self.frames.len() as f64 / self.elapsed.as_secs_f64().max(1e-9)
+        );
+        out
+    }
+}
+
+/// The frame range of a scene when `--frames` is not given: `settings.frames`, else
+/// `0..round(duration · fps)`, else up to and including the frame of the last keyframe.
+pub fn default_range(scene: &Scene) -> Option<FrameRange> {
+    let s = &scene.settings;
+    if let Some(r) = s.frames {
+        return Some(r);
+    }
+    if let Some(d) = s.duration {
+        let end = (f64::from(d) * f64::from(s.fps)).round().max(1.0) as u32;
+        return Some(FrameRange { start: 0, end });
+    }
+    let last = scene
+        .world
+        .query::<&anim::Animation>()
+        .iter()
+        .map(|a| a.end_time())
+        .fold(0.0f32, f32::max);
+    if last > 0.0 {
+        let end = (f64::from(last) * f64::from(s.fps)).ceil() as u32 + 1;
+        return Some(FrameRange { start: 0, end });
+    }
+    None
+}
+
+/// Renders the frames of `options` that this shard owns (skipping existing files with
+/// `resume`), calling `write(frame, path, film)` to write each. `write` must write `path`
+/// last and atomically (then "it exists" means "the frame is complete"). `progress` is
+/// called after each frame with the number of frames done and to do.
+pub fn render_sequence(
+    scene: &mut Scene,
+    settings: Settings,
+    options: &SequenceOptions,
+    mut write: impl FnMut(u32, &Path, &Film) -> Result<()>,
+    mut progress: impl FnMut(&FrameTiming, usize, usize),
+) -> Result<SequenceReport> {
+    let started = Instant::now();
+    let mut report = SequenceReport::default();
+    let frames = shard_frames(options.range, options.shard);
+    report.planned = frames.len();
+    if options.resume {
+        report.stale_removed = remove_stale_temporaries(&options.output, &frames);
+    }
+    let todo: Vec<u32> = frames
+        .into_iter()
+        .filter(|&f| {
+            let exists = options.resume && frame_path(&options.output, f).is_file();
+            if exists {
+                report.skipped.push(f);
+            }
+            !exists
+        })
+        .collect();
+    if let Some(&first) = todo.first() {
+        crate::film::atomic::check_writable(&frame_path(&options.output, first))?;
+    }
+    if settings.fps <= 0.0 || !settings.fps.is_finite() {
+        return Err(Error::Usage("fps must be a finite number > 0".into()));
+    }
+
+    let t = Instant::now();
+    let meshes = flat::build_meshes(scene);
+    report.mesh_build = t.elapsed();
+
+    for (done, &frame) in todo.iter().enumerate() {
+        let mut timing = FrameTiming {
+            frame,
+            ..FrameTiming::default()
+        };
+        let t = Instant::now();
+        anim::animate_scene(scene, anim::frame_time(frame, settings.fps));
+        timing.animate = t.elapsed();
+
+        let t = Instant::now();
+        let flat = FlatScene::extract(scene, &meshes, settings);
+        timing.extract = t.elapsed();
+
+        let (film, stats): (Film, RenderStats) = render::render(&flat, &options.render, None);
+        timing.render = stats.elapsed;
+        timing.rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
+
+        let t = Instant::now();
+        write(frame, &frame_path(&options.output, frame), &film)?;
+        timing.write = t.elapsed();
+
+        report.frames.push(timing);
+        progress(&timing, done + 1, todo.len());
+    }
+    report.elapsed = started.elapsed();
+    Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn patterns_pad_to_the_run_of_hashes() {
+        let p = Path::new("out/frame_####.png");
+        assert_eq!(frame_path(p, 7), PathBuf::from("out/frame_0007.png"));
+        assert_eq!(frame_path(p, 12345), PathBuf::from("out/frame_12345.png"));
+        assert_eq!(
+            frame_path(Path::new("a#b##.png"), 3),
+            PathBuf::from("a#b03.png")
+        );
+        assert!(is_pattern(p));
+        assert!(!is_pattern(Path::new("out#/frame.png")));
+    }
+
+    #[test]
+    fn shards_parse_and_reject_bad_input() {
+        assert_eq!(Shard::parse("1/3"), Ok(Shard { index: 1, count: 3 }));
+        assert!(Shard::parse("3/3").is_err());
+        assert!(Shard::parse("0/0").is_err());
+        assert!(Shard::parse("1").is_err());
+        assert!(Shard::parse("a/2").is_err());
+        assert!(Shard::parse("-1/2").is_err());
+    }
+}

@@ -1,0 +1,684 @@
+//! Animation: exact interpolation values, located errors for bad tracks, and frame sequences
+//! rendered by the real binary: a frame equals the static scene with its values written in,
+//! sequences are byte-identical across thread counts, shards partition the range and add up to
+//! the unsharded run, and a killed run resumes to the same files.
+
+mod common;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{TempDir, feny, repo};
+use feny::anim::{FrameRange, Interpolation, Track};
+use glam::Vec3;
+
+// ---------------------------------------------------------------------------------------------
+// Interpolation, exact values.
+
+fn scalar(mode: Interpolation, keys: &[(f32, f32)]) -> Track<f32> {
+    Track::new(mode, keys).expect("valid keys")
+}
+
+#[test]
+fn step_holds_the_earlier_key() {
+    let t = scalar(Interpolation::Step, &[(0.0, 1.0), (1.0, 5.0), (2.0, 9.0)]);
+    assert_eq!(t.sample(0.0), 1.0);
+    assert_eq!(t.sample(0.999), 1.0);
+    assert_eq!(t.sample(1.0), 5.0);
+    assert_eq!(t.sample(1.5), 5.0);
+    assert_eq!(t.sample(2.0), 9.0);
+}
+
+#[test]
+fn linear_is_exact_at_keys_and_midpoints() {
+    let t = scalar(Interpolation::Linear, &[(0.0, 2.0), (2.0, 4.0), (4.0, 0.0)]);
+    assert_eq!(t.sample(0.0), 2.0);
+    assert_eq!(t.sample(0.5), 2.5);
+    assert_eq!(t.sample(1.0), 3.0);
+    assert_eq!(t.sample(2.0), 4.0);
+    assert_eq!(t.sample(3.0), 2.0);
+    assert_eq!(t.sample(4.0), 0.0);
+    let v = Track::new(
+        Interpolation::Linear,
+        &[(0.0, Vec3::ZERO), (1.0, Vec3::new(1.0, -2.0, 4.0))],
+    )
+    .expect("valid keys");
+    assert_eq!(v.sample(0.25), Vec3::new(0.25, -0.5, 1.0));
+}
+
+#[test]
+fn every_mode_clamps_before_the_first_and_after_the_last_key() {
+    for mode in [
+        Interpolation::Step,
+        Interpolation::Linear,
+        Interpolation::Smooth,
+    ] {
+        let t = scalar(mode, &[(1.0, 3.0), (2.0, 7.0)]);
+        assert_eq!(t.sample(-5.0), 3.0, "{mode:?}");
+        assert_eq!(t.sample(1.0), 3.0, "{mode:?}");
+        assert_eq!(t.sample(2.0), 7.0, "{mode:?}");
+        assert_eq!(t.sample(100.0), 7.0, "{mode:?}");
+        assert_eq!(t.sample(f32::NAN), 3.0, "{mode:?}");
+    }
+    let one = scalar(Interpolation::Smooth, &[(1.0, 3.0)]);
+    assert_eq!(one.sample(0.0), 3.0);
+    assert_eq!(one.sample(9.0), 3.0);
+}
+
+#[test]
+fn smooth_with_two_keys_is_smoothstep() {
+    // 3s² − 2s³: ease in and out, zero slope at both keys.
+    let t = scalar(Interpolation::Smooth, &[(0.0, 0.0), (1.0, 1.0)]);
+    assert_eq!(t.sample(0.25), 0.156_25);
+    assert_eq!(t.sample(0.5), 0.5);
+    assert_eq!(t.sample(0.75), 0.843_75);
+    // Scaled in time and value: keys (2, 10) and (6, 30); s = 0.25 at t = 3.
+    let t = scalar(Interpolation::Smooth, &[(2.0, 10.0), (6.0, 30.0)]);
+    assert_eq!(t.sample(3.0), 10.0 + 20.0 * 0.156_25);
+}
+
+#[test]
+fn smooth_uses_catmull_rom_tangents_at_inner_keys() {
+    // Keys 0 → 0, 1 → 1, 2 → 0: the inner tangent is (0 − 0) / 2 = 0, the end ones are 0,
+    // so each half is a smoothstep; with 0 → 0, 1 → 1, 2 → 2 the inner tangent is 1.
+    let hill = scalar(Interpolation::Smooth, &[(0.0, 0.0), (1.0, 1.0), (2.0, 0.0)]);
+    assert_eq!(hill.sample(0.5), 0.5);
+    assert_eq!(hill.sample(1.0), 1.0);
+    assert_eq!(hill.sample(1.5), 0.5);
+    let ramp = scalar(Interpolation::Smooth, &[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)]);
+    // First segment: h01 = 0.5, h10 = 0.125, h11 = −0.125, m0 = 0, m1 = 1:
+    // 0 + 1·0.5 + 0 + 1·(−0.125) = 0.375.
+    assert_eq!(ramp.sample(0.5), 0.375);
+    assert_eq!(ramp.sample(1.5), 1.625);
+}
+
+#[test]
+fn slerp_takes_the_shortest_arc_between_orientations() {
+    let t = Track::new(
+        Interpolation::Slerp,
+        &[(0.0, Vec3::ZERO), (1.0, Vec3::new(0.0, 90.0, 0.0))],
+    )
+    .expect("valid keys");
+    let mid = t.sample_rotation(0.5);
+    assert!(
+        (mid - Vec3::new(0.0, 45.0, 0.0)).abs().max_element() < 1e-4,
+        "{mid}"
+    );
+    let quarter = t.sample_rotation(0.25);
+    assert!(
+        (quarter - Vec3::new(0.0, 22.5, 0.0)).abs().max_element() < 1e-4,
+        "{quarter}"
+    );
+    // Endpoints and clamping return the keys exactly.
+    assert_eq!(t.sample_rotation(-1.0), Vec3::ZERO);
+    assert_eq!(t.sample_rotation(1.0), Vec3::new(0.0, 90.0, 0.0));
+    assert_eq!(t.sample_rotation(2.0), Vec3::new(0.0, 90.0, 0.0));
+    // 0° → 270° about y is the same as 0° → −90°: slerp turns by −45° at the midpoint, while
+    // Linear turns the angle by 135°.
+    let short = Track::new(
+        Interpolation::Slerp,
+        &[(0.0, Vec3::ZERO), (1.0, Vec3::new(0.0, 270.0, 0.0))],
+    )
+    .expect("valid keys");
+    let q = feny::anim::track::euler_to_quat(short.sample_rotation(0.5));
+    let expected = feny::anim::track::euler_to_quat(Vec3::new(0.0, -45.0, 0.0));
+    assert!(q.dot(expected).abs() > 1.0 - 1e-6, "{q} vs {expected}");
+    let spin = Track::new(
+        Interpolation::Linear,
+        &[(0.0, Vec3::ZERO), (1.0, Vec3::new(0.0, 270.0, 0.0))],
+    )
+    .expect("valid keys");
+    assert_eq!(spin.sample_rotation(0.5), Vec3::new(0.0, 135.0, 0.0));
+}
+
+#[test]
+fn frame_ranges_parse_both_forms() {
+    assert_eq!(
+        FrameRange::parse("0..=119"),
+        Ok(FrameRange { start: 0, end: 120 })
+    );
+    assert_eq!(
+        FrameRange::parse("0..120"),
+        Ok(FrameRange { start: 0, end: 120 })
+    );
+    assert_eq!(FrameRange::parse("7"), Ok(FrameRange { start: 7, end: 8 }));
+    for bad in ["5..5", "9..=3", "a..3", "1..-2", "", "0...3"] {
+        assert!(FrameRange::parse(bad).is_err(), "{bad} should be rejected");
+    }
+    assert_eq!(feny::anim::frame_time(12, 24.0), 0.5);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Located errors.
+
+const BASE: &str = r#"(
+    settings: (width: 8, height: 6),
+    materials: { "red": (diffuse: (0.8, 0.1, 0.1)) },
+    entities: [
+        [Camera(eye: (0, 1, 5), target: (0, 0, 0))],
+        [Sphere(radius: 1), Material("red"), ANIM],
+        [PointLight(position: (1, 2, 3))],
+    ],
+)"#;
+
+/// Checks an animated `BASE` and returns the error output; it must fail.
+fn check_fails(name: &str, anim: &str) -> String {
+    let dir = TempDir::new(name);
+    let scene = dir.write("s.ron", &BASE.replace("ANIM", anim));
+    let run = feny(&["check", &scene.to_string_lossy()]);
+    assert!(!run.status.success(), "{name}: expected failure");
+    run.stderr
+}
+
+/// `s.ron:LINE:COLUMN` of `needle` in `BASE` with `ANIM` replaced.
+fn at(anim: &str, needle: &str) -> String {
+    let src = BASE.replace("ANIM", anim);
+    let offset = src.find(needle).expect("needle in the scene");
+    let line = src[..offset].matches('\n').count() + 1;
+    let column = src[..offset]
+        .rsplit('\n')
+        .next()
+        .unwrap_or("")
+        .chars()
+        .count()
+        + 1;
+    format!("s.ron:{line}:{column}")
+}
+
+#[test]
+fn keys_out_of_order_point_at_the_time() {
+    let anim = "Animation(translation: Linear([(0, (0, 0, 0)), (2, (1, 0, 0)), (1.5, (2, 0, 0))]))";
+    let err = check_fails("order", anim);
+    assert!(
+        err.contains("keyframe at 1.5 s is not after the previous one at 2 s"),
+        "{err}"
+    );
+    assert!(err.contains(&at(anim, "1.5")), "{err}");
+}
+
+#[test]
+fn unknown_targets_suggest_the_nearest_name() {
+    let anim = "Animation(translaton: Linear([(0, (0, 0, 0))]))";
+    let err = check_fails("target", anim);
+    assert!(err.contains("translaton"), "{err}");
+    assert!(err.contains("did you mean `translation`?"), "{err}");
+    assert!(err.contains(&at(anim, "translaton")), "{err}");
+    let anim = "Animation(material: (difuse: Linear([(0, (0, 0, 0))])))";
+    let err = check_fails("target2", anim);
+    assert!(err.contains("did you mean `diffuse`?"), "{err}");
+}
+
+#[test]
+fn mismatched_value_types_are_located() {
+    // A number where the material's diffuse needs an RGB triple.
+    let anim = "Animation(material: (diffuse: Linear([(0, 0.5)])))";
+    let err = check_fails("type", anim);
+    assert!(err.contains("Vec3"), "{err}");
+    assert!(err.contains(&at(anim, "0.5")), "{err}");
+    // A triple where the intensity is one number.
+    let err = check_fails(
+        "type2",
+        "Animation(light: (intensity: Linear([(0, (1, 1, 1))])))",
+    );
+    assert!(err.contains("f32") || err.contains("number"), "{err}");
+}
+
+#[test]
+fn out_of_range_values_and_slerp_misuse_are_located() {
+    let anim = "Animation(material: (diffuse: Linear([(0, (0, 0, 0)), (1, (2, 0, 0))])))";
+    let err = check_fails("range", anim);
+    assert!(
+        err.contains("coefficient (2, 0, 0) is outside [0, 1]"),
+        "{err}"
+    );
+    assert!(err.contains(&at(anim, "(2, 0, 0)")), "{err}");
+    let anim = "Animation(scale: Slerp([(0, (1, 1, 1))]))";
+    let err = check_fails("slerp", anim);
+    assert!(err.contains("Slerp interpolates rotations only"), "{err}");
+    assert!(err.contains(&at(anim, "Slerp")), "{err}");
+}
+
+#[test]
+fn tracks_of_missing_components_are_located() {
+    let anim = "Animation(light: (intensity: Linear([(0, 1)])))";
+    let err = check_fails("nolight", anim);
+    assert!(
+        err.contains("animates a light, but its entity has none"),
+        "{err}"
+    );
+    assert!(err.contains(&at(anim, "light:")), "{err}");
+    let anim = "Animation(camera: (fov: Linear([(0, 30)])))";
+    let err = check_fails("nocamera", anim);
+    assert!(err.contains("animates a camera"), "{err}");
+}
+
+#[test]
+fn light_fields_must_exist_on_the_light_kind() {
+    let dir = TempDir::new("lightkind");
+    let src = BASE.replace("ANIM", "Name(\"ball\")").replace(
+        "[PointLight(position: (1, 2, 3))]",
+        "[PointLight(position: (1, 2, 3)), Animation(light: (intensity: Linear([(0, 1)]), axis: Linear([(0, (0, -1, 0))])))]",
+    );
+    let scene = dir.write("s.ron", &src);
+    let run = feny(&["check", &scene.to_string_lossy()]);
+    assert!(!run.status.success());
+    assert!(
+        run.stderr.contains("a PointLight has no `axis` to animate"),
+        "{}",
+        run.stderr
+    );
+    let offset = src.find("axis:").expect("axis");
+    let line = src[..offset].matches('\n').count() + 1;
+    assert!(
+        run.stderr.contains(&format!("s.ron:{line}:")),
+        "{}",
+        run.stderr
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// The animation system on the world.
+
+#[test]
+fn animating_a_named_material_leaves_its_other_users_alone() {
+    let src = r#"(
+        materials: { "red": (diffuse: (0.8, 0.1, 0.1)) },
+        entities: [
+            [Camera(eye: (0, 1, 5), target: (0, 0, 0))],
+            [Name("a"), Sphere(radius: 1), Material("red"),
+             Animation(material: (diffuse: Linear([(0, (0, 0, 0)), (2, (1, 1, 1))])))],
+            [Name("b"), Sphere(radius: 1), Material("red")],
+        ],
+    )"#;
+    let mut scene = feny::scene::load_str("m.ron".as_ref(), src.to_string()).expect("loads");
+    feny::anim::animate_scene(&mut scene, 1.0);
+    let mut diffuse = BTreeMap::new();
+    for (name, id) in scene
+        .world
+        .query::<(&feny::scene::Name, &feny::scene::MaterialId)>()
+        .iter()
+    {
+        diffuse.insert(name.0.clone(), scene.materials[id.0 as usize].diffuse);
+    }
+    assert_eq!(diffuse["a"], Vec3::splat(0.5));
+    assert_eq!(diffuse["b"], Vec3::new(0.8, 0.1, 0.1));
+}
+
+#[test]
+fn animate_is_a_pure_function_of_time() {
+    let path = repo().join("scenes/animation.ron");
+    let mut a = feny::scene::load(&path).expect("loads");
+    let mut b = feny::scene::load(&path).expect("loads");
+    // a visits many times, b jumps straight to 3.25 s.
+    for t in [4.0, 0.0, 1.5, 5.0, 2.0] {
+        feny::anim::animate_scene(&mut a, t);
+    }
+    feny::anim::animate_scene(&mut a, 3.25);
+    feny::anim::animate_scene(&mut b, 3.25);
+    let transforms = |s: &feny::scene::Scene| {
+        let mut v: Vec<(u32, feny::scene::Transform)> = s
+            .world
+            .query::<(&feny::scene::EntityIndex, &feny::scene::Transform)>()
+            .iter()
+            .map(|(i, t)| (i.0, *t))
+            .collect();
+        v.sort_by_key(|x| x.0);
+        v
+    };
+    assert_eq!(transforms(&a), transforms(&b));
+    assert_eq!(a.materials, b.materials);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Sequences with the real binary.
+
+/// The animated scene of the sequence tests: every kind of track, values exact at t = 0.5 s
+/// (frame 12 at 24 fps).
+const ANIMATED: &str = r#"(
+    settings: (width: 24, height: 16, samples: 2, fps: 24),
+    entities: [
+        [Camera(eye: (0, 1, 6), target: (0, 0.5, 0), fov: 40),
+         Animation(camera: (eye: Linear([(0, (-1, 1, 6)), (1, (1, 1, 6))]), fov: Linear([(0, 30), (1, 50)])))],
+        [Plane(normal: (0, 1, 0), offset: 0), Material(diffuse: (0.5, 0.5, 0.5))],
+        [Sphere(radius: 0.75), Material(diffuse: (1, 0, 0), specular: (0.5, 0.5, 0.5)),
+         Animation(
+             translation: Linear([(0, (-1, 0.75, 0)), (1, (1, 0.75, 0))]),
+             material: (diffuse: Linear([(0, (1, 0, 0)), (1, (0, 0, 1))])),
+         )],
+        [Cuboid(size: (1, 1, 1)), Transform(translation: (0, 0.5, -2)),
+         Animation(rotation: Slerp([(0, (0, 0, 0)), (1, (0, 90, 0))]), scale: Step([(0, (1, 1, 1)), (0.5, (1.5, 1, 1))]))],
+        [PointLight(position: (2, 3, 3)),
+         Animation(light: (intensity: Linear([(0, 0), (1, 2)]), position: Linear([(0, (-2, 3, 3)), (1, (2, 3, 3))])))],
+        [SpotLight(position: (0, 4, 0), axis: (0, -1, 0), half_angle: 20),
+         Animation(light: (half_angle: Linear([(0, 10), (1, 30)]), diffuse: Linear([(0, (0, 0, 0)), (1, (1, 0.5, 0))])))],
+    ],
+)"#;
+
+/// `ANIMATED` with its values at t = 0.5 s written in (the cube's slerp is 45° about y).
+const STATIC_AT_HALF: &str = r#"(
+    settings: (width: 24, height: 16, samples: 2, fps: 24),
+    entities: [
+        [Camera(eye: (0, 1, 6), target: (0, 0.5, 0), fov: 40)],
+        [Plane(normal: (0, 1, 0), offset: 0), Material(diffuse: (0.5, 0.5, 0.5))],
+        [Sphere(radius: 0.75), Material(diffuse: (0.5, 0, 0.5), specular: (0.5, 0.5, 0.5)),
+         Transform(translation: (0, 0.75, 0))],
+        [Cuboid(size: (1, 1, 1)), Transform(translation: (0, 0.5, -2), rotation: (ROT), scale: (1.5, 1, 1))],
+        [PointLight(position: (0, 3, 3), intensity: 1)],
+        [SpotLight(position: (0, 4, 0), axis: (0, -1, 0), half_angle: 20, diffuse: (0.5, 0.25, 0))],
+    ],
+)"#;
+
+fn ok(run: &common::Run) {
+    assert!(run.status.success(), "feny failed: {}", run.stderr);
+}
+
+/// Every file of a folder by name, with its bytes.
+fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+    std::fs::read_dir(dir)
+        .expect("read dir")
+        .flatten()
+        .map(|e| {
+            (
+                e.file_name().to_string_lossy().into_owned(),
+                std::fs::read(e.path()).expect("read file"),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_frame_equals_the_static_scene_with_the_values_written_in() {
+    let dir = TempDir::new("static");
+    let animated = dir.write("a.ron", ANIMATED);
+    // The slerped rotation as the animation system computes it, written with all its digits.
+    let track = Track::new(
+        Interpolation::Slerp,
+        &[(0.0, Vec3::ZERO), (1.0, Vec3::new(0.0, 90.0, 0.0))],
+    )
+    .expect("keys");
+    let r = track.sample_rotation(0.5);
+    let still = dir.write(
+        "s.ron",
+        &STATIC_AT_HALF.replace("ROT", &format!("{:?}, {:?}, {:?}", r.x, r.y, r.z)),
+    );
+    std::fs::create_dir(dir.path("seq")).expect("mkdir");
+    let pattern = dir.path("seq/f_##.png");
+    ok(&feny(&[
+        "render",
+        &animated.to_string_lossy(),
+        "--frames",
+        "12",
+        "-q",
+        "-o",
+        &pattern.to_string_lossy(),
+    ]));
+    let still_png = dir.path("still.png");
+    ok(&feny(&[
+        "render",
+        &still.to_string_lossy(),
+        "-q",
+        "-o",
+        &still_png.to_string_lossy(),
+    ]));
+    let at_time = dir.path("time.png");
+    ok(&feny(&[
+        "render",
+        &animated.to_string_lossy(),
+        "--time",
+        "0.5",
+        "-q",
+        "-o",
+        &at_time.to_string_lossy(),
+    ]));
+    let frame = std::fs::read(dir.path("seq/f_12.png")).expect("frame 12 written");
+    let expected = std::fs::read(&still_png).expect("still written");
+    assert_eq!(
+        frame, expected,
+        "frame 12 differs from the static scene at 0.5 s"
+    );
+    assert_eq!(std::fs::read(&at_time).expect("still"), expected);
+    // And it is not trivially equal: frame 0 differs.
+    ok(&feny(&[
+        "render",
+        &animated.to_string_lossy(),
+        "--frames",
+        "0",
+        "-q",
+        "-o",
+        &pattern.to_string_lossy(),
+    ]));
+    assert_ne!(
+        std::fs::read(dir.path("seq/f_00.png")).expect("frame 0"),
+        expected
+    );
+}
+
+/// Renders `ANIMATED` frames `range` into a new folder `name` with extra args.
+fn sequence(dir: &TempDir, name: &str, range: &str, extra: &[&str]) -> BTreeMap<String, Vec<u8>> {
+    let scene = dir.path("a.ron");
+    if !scene.exists() {
+        dir.write("a.ron", ANIMATED);
+    }
+    let out = dir.path(name);
+    std::fs::create_dir_all(&out).expect("mkdir");
+    let pattern = out.join("frame_####.png");
+    let mut args = vec![
+        "render".to_string(),
+        scene.to_string_lossy().into_owned(),
+        "--frames".into(),
+        range.into(),
+        "-q".into(),
+        "-o".into(),
+        pattern.to_string_lossy().into_owned(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    ok(&feny(&args));
+    files(&out)
+}
+
+#[test]
+fn sequences_are_identical_for_any_thread_count() {
+    let dir = TempDir::new("threads");
+    let one = sequence(&dir, "t1", "0..=23", &["--threads", "1"]);
+    let two = sequence(&dir, "t2", "0..=23", &["--threads", "2"]);
+    assert_eq!(one.len(), 24);
+    assert!(one.contains_key("frame_0000.png") && one.contains_key("frame_0023.png"));
+    assert_eq!(one, two);
+    // The frames do change over time.
+    assert_ne!(one["frame_0000.png"], one["frame_0023.png"]);
+}
+
+#[test]
+fn shards_partition_the_range_and_add_up_to_the_whole() {
+    let dir = TempDir::new("shards");
+    let whole = sequence(&dir, "all", "3..=22", &[]);
+    assert_eq!(whole.len(), 20);
+    let mut union = BTreeMap::new();
+    for k in 0..3u32 {
+        let shard = format!("{k}/3");
+        let part = sequence(&dir, &format!("s{k}"), "3..=22", &["--shard", &shard]);
+        for name in part.keys() {
+            let index: u32 = name["frame_".len()..name.len() - 4].parse().expect("index");
+            assert_eq!(index % 3, k, "shard {shard} rendered frame {index}");
+        }
+        let before = union.len();
+        let n = part.len();
+        union.extend(part);
+        assert_eq!(union.len(), before + n, "shards overlap");
+    }
+    assert_eq!(union, whole);
+    // Shards into one shared folder give the same set as well.
+    for k in 0..3u32 {
+        sequence(&dir, "shared", "3..=22", &["--shard", &format!("{k}/3")]);
+    }
+    assert_eq!(files(&dir.path("shared")), whole);
+}
+
+#[test]
+fn bad_frames_and_shards_are_refused() {
+    let dir = TempDir::new("badargs");
+    let scene = dir.write("a.ron", ANIMATED);
+    let scene = scene.to_string_lossy();
+    let out = dir.path("f_###.png");
+    let out = out.to_string_lossy();
+    for (args, message) in [
+        (
+            vec!["--frames", "0..4", "--shard", "3/3"],
+            "K must be less than N",
+        ),
+        (
+            vec!["--frames", "0..4", "--shard", "0/0"],
+            "N must be at least 1",
+        ),
+        (
+            vec!["--frames", "0..4", "--shard", "1-3"],
+            "not of the form K/N",
+        ),
+        (vec!["--frames", "4..4"], "is empty"),
+        (vec!["--frames", "x..4"], "is not a frame number"),
+    ] {
+        let mut all = vec!["render", &*scene, "-o", &*out];
+        all.extend(args.iter());
+        let run = feny(&all);
+        assert!(!run.status.success(), "{args:?} should fail");
+        assert!(run.stderr.contains(message), "{args:?}: {}", run.stderr);
+    }
+    let plain = dir.path("plain.png");
+    let run = feny(&[
+        "render",
+        &scene,
+        "--frames",
+        "0..4",
+        "-o",
+        &plain.to_string_lossy(),
+    ]);
+    assert!(!run.status.success());
+    assert!(
+        run.stderr.contains("needs an output pattern with #s"),
+        "{}",
+        run.stderr
+    );
+    assert!(!plain.exists());
+    assert!(
+        dir.is_empty_but("a.ron"),
+        "no output may appear on bad arguments"
+    );
+}
+
+#[test]
+fn a_killed_sequence_resumes_to_the_same_files() {
+    let dir = TempDir::new("resume");
+    // Bigger frames than the other tests, so that the run is still going when it is killed.
+    let scene = dir.write(
+        "a.ron",
+        &ANIMATED.replace(
+            "width: 24, height: 16, samples: 2",
+            "width: 96, height: 64, samples: 9",
+        ),
+    );
+    let scene = scene.to_string_lossy().into_owned();
+    let range = "0..=59";
+    let run_into = |name: &str, resume: bool| {
+        let out = dir.path(name);
+        std::fs::create_dir_all(&out).expect("mkdir");
+        let pattern = out.join("frame_####.png").to_string_lossy().into_owned();
+        let mut args = vec!["render", &scene, "--frames", range, "-q", "-o", &pattern];
+        if resume {
+            args.push("--resume");
+        }
+        let run = feny(&args);
+        ok(&run);
+        run
+    };
+    run_into("whole", false);
+    let whole = files(&dir.path("whole"));
+    assert_eq!(whole.len(), 60);
+
+    let out = dir.path("killed");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    let pattern = out.join("frame_####.png").to_string_lossy().into_owned();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_feny"))
+        .args(["render", &scene, "--frames", range, "-q", "-o", &pattern])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn feny");
+    // Wait for a few finished frames, then kill it wherever it is.
+    let started = Instant::now();
+    while files(&out).keys().filter(|n| n.ends_with(".png")).count() < 3
+        && started.elapsed() < Duration::from_secs(60)
+    {
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let interrupted = child.try_wait().expect("poll").is_none();
+    child.kill().expect("kill");
+    child.wait().expect("reap");
+    // What a kill during a write leaves behind (planted, so the test does not depend on when
+    // the kill lands): a stale temporary of the atomic writer, and for a frame that exists.
+    std::fs::write(out.join(".frame_0030.png.4000000.tmp"), b"half a png").expect("plant");
+    let partial = files(&out).keys().filter(|n| !n.starts_with('.')).count();
+
+    let resumed = run_into("killed", true);
+    assert!(resumed.status.success());
+    let after = files(&out);
+    assert!(
+        after.keys().all(|n| !n.ends_with(".tmp")),
+        "stale temporaries left: {:?}",
+        after.keys().collect::<Vec<_>>()
+    );
+    assert_eq!(
+        after, whole,
+        "resumed files differ from an uninterrupted run"
+    );
+    if interrupted {
+        assert!(partial < 60, "the run was killed before the end");
+    }
+    // Resuming a complete sequence renders nothing and changes nothing.
+    let again = run_into("killed", true);
+    assert!(again.status.success());
+    assert_eq!(files(&out), whole);
+}
+
+#[test]
+fn resume_skips_existing_frames_without_touching_them() {
+    let dir = TempDir::new("skip");
+    let first = sequence(&dir, "out", "0..=5", &[]);
+    // Replace frame 2 with a marker: resume must keep it, a plain run must overwrite it.
+    let marked = dir.path("out/frame_0002.png");
+    std::fs::write(&marked, b"marker").expect("write");
+    std::fs::remove_file(dir.path("out/frame_0004.png")).expect("remove");
+    let resumed = sequence(&dir, "out", "0..=5", &["--resume"]);
+    assert_eq!(resumed["frame_0002.png"], b"marker");
+    assert_eq!(resumed["frame_0004.png"], first["frame_0004.png"]);
+    let again = sequence(&dir, "out", "0..=5", &[]);
+    assert_eq!(again, first);
+}
+
+#[test]
+fn the_example_scenes_load_and_render_a_frame() {
+    let dir = TempDir::new("scenes");
+    for (scene, frames) in [("animation.ron", 120usize), ("moving-mesh.ron", 120)] {
+        let path = repo().join("scenes").join(scene);
+        let loaded = feny::scene::load(&path).expect("example scene loads");
+        let range = feny::frames::default_range(&loaded).expect("has a frame range");
+        assert_eq!(range.len() as usize, frames, "{scene}");
+        let pattern = dir.path("f_####.png");
+        ok(&feny(&[
+            "render",
+            &path.to_string_lossy(),
+            "--frames",
+            "60",
+            "--width",
+            "32",
+            "--height",
+            "20",
+            "-q",
+            "-o",
+            &pattern.to_string_lossy(),
+        ]));
+        assert!(dir.path("f_0060.png").is_file());
+    }
+}
