@@ -36,6 +36,7 @@ pub mod error;
 pub mod film;
 pub mod flat;
 pub mod frames;
+pub mod relight;
 pub mod render;
 pub mod scene;
 pub mod shade;

@@ -28,6 +28,8 @@ enum Command {
         /// The scene file (RON).
         scene: PathBuf,
     },
+    /// Recombine a `render --aov` EXR with new light colours, without tracing.
+    Relight(RelightArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -64,6 +66,10 @@ struct RenderArgs {
     /// PREFIX.<light>.<term>.png.
     #[arg(long, value_name = "PREFIX")]
     terms: Option<PathBuf>,
+    /// Also write every term buffer and AOV (depth, normal, albedo, object id) as one
+    /// multi-layer OpenEXR (channels `<light>.<term>.R/G/B`, …; for `feny relight`).
+    #[arg(long, value_name = "OUT.exr")]
+    aov: Option<PathBuf>,
     /// Trace primary rays one at a time instead of in 8-ray packets (same output).
     #[arg(long)]
     no_packets: bool,
@@ -95,6 +101,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render_command(&args),
         Command::Check { scene } => check_command(&scene),
+        Command::Relight(args) => relight_command(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -149,6 +156,10 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     if let Some(prefix) = &args.terms {
         film::atomic::check_writable(&prefix.with_extension("x.png"))?;
     }
+    if let Some(aov) = &args.aov {
+        film::atomic::check_writable(aov)?;
+    }
+    feny::shade::set_detailed_timing(args.stats);
     let meshes = flat::build_meshes(&scene);
     let flat = FlatScene::extract(&scene, &meshes, settings);
     let setup = started.elapsed();
@@ -176,11 +187,19 @@ fn render_command(args: &RenderArgs) -> Result<()> {
         write_term_pngs(&film, prefix, settings.encoding)?;
     }
     let write_time = write_start.elapsed();
+    let aov_start = Instant::now();
+    if let Some(aov) = &args.aov {
+        film::exr::write_aov(aov, &film, settings.encoding)?;
+    }
+    let aov_time = aov_start.elapsed();
     if !args.quiet {
         print_summary(&args.output, &settings, &stats);
     }
     if args.stats {
         print_stats(&stats, setup, write_time);
+        if args.aov.is_some() {
+            println!("stats aov_write_ms={:.3}", aov_time.as_secs_f64() * 1e3);
+        }
     }
     Ok(())
 }
@@ -344,6 +363,16 @@ fn print_stats(stats: &RenderStats, setup: std::time::Duration, write: std::time
         stats.primary_time.as_secs_f64() / busy,
         stats.shading_time.as_secs_f64() / busy
     );
+    // Trace mode: the shading time split into shadow-ray queries, secondary-ray queries and
+    // the rest (local shading, including the shading of secondary hits).
+    let (shadow, secondary) = (stats.rays.shadow_time, stats.rays.secondary_time);
+    let local = stats.shading_time.saturating_sub(shadow + secondary);
+    println!(
+        "stats shadow_share={:.3} secondary_share={:.3} local_shading_share={:.3}",
+        shadow.as_secs_f64() / busy,
+        secondary.as_secs_f64() / busy,
+        local.as_secs_f64() / busy
+    );
 }
 
 fn check_command(path: &Path) -> Result<()> {
@@ -391,6 +420,36 @@ fn check_command(path: &Path) -> Result<()> {
                 m.degenerate_skipped
             );
         }
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct RelightArgs {
+    /// An EXR written by `feny render … --aov`.
+    input: PathBuf,
+    /// `NAME=R,G,B` multiplies the light's ambient, diffuse and specular colours channel-wise
+    /// (`NAME=K`: all channels by K; `NAME=off`: 0). Repeatable; other lights stay as rendered.
+    #[arg(long = "light", value_name = "NAME=R,G,B", value_parser = feny::relight::parse_light_edit)]
+    lights: Vec<feny::relight::LightEdit>,
+    /// The output: a PNG of the relit image, or an .exr with every relit buffer.
+    #[arg(short, long)]
+    output: PathBuf,
+    /// No summary line.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+fn relight_command(args: &RelightArgs) -> Result<()> {
+    let start = Instant::now();
+    feny::relight::relight_file(&args.input, &args.lights, &args.output)?;
+    if !args.quiet {
+        eprintln!(
+            "relit {} light(s) in {:.1} ms → {}",
+            args.lights.len(),
+            start.elapsed().as_secs_f64() * 1e3,
+            args.output.display()
+        );
     }
     Ok(())
 }

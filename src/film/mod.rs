@@ -6,6 +6,7 @@
 //! can never disagree.
 
 pub mod atomic;
+pub mod exr;
 pub mod png_out;
 
 use glam::Vec3;

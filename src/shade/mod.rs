@@ -8,6 +8,9 @@
 
 pub mod lighting;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
 use glam::Vec3;
 
 use crate::accel::Ray;
@@ -90,6 +93,12 @@ pub struct RayCounts {
     pub shadow: u64,
     /// Reflected and refracted rays.
     pub secondary: u64,
+    /// Time in shadow-ray (any-hit) queries, summed over threads; zero unless
+    /// [`set_detailed_timing`] is on.
+    pub shadow_time: Duration,
+    /// Time in secondary-ray closest-hit queries (not the shading of what they hit), summed
+    /// over threads; zero unless [`set_detailed_timing`] is on.
+    pub secondary_time: Duration,
 }
 
 impl RayCounts {
@@ -98,6 +107,30 @@ impl RayCounts {
         self.primary += o.primary;
         self.shadow += o.shadow;
         self.secondary += o.secondary;
+        self.shadow_time += o.shadow_time;
+        self.secondary_time += o.secondary_time;
+    }
+}
+
+/// Whether shadow and secondary queries are timed one by one (for `--stats`).
+static DETAILED_TIMING: AtomicBool = AtomicBool::new(false);
+
+/// Turns per-query timing of shadow and secondary rays on or off (process-wide; off by
+/// default, because reading the clock around every query costs a few percent).
+pub fn set_detailed_timing(on: bool) {
+    DETAILED_TIMING.store(on, Ordering::Relaxed);
+}
+
+/// Runs `f`, adding its wall time to `total` when detailed timing is on.
+#[inline]
+fn timed<T>(total: &mut Duration, f: impl FnOnce() -> T) -> T {
+    if DETAILED_TIMING.load(Ordering::Relaxed) {
+        let start = Instant::now();
+        let result = f();
+        *total += start.elapsed();
+        result
+    } else {
+        f()
     }
 }
 
@@ -108,7 +141,8 @@ pub struct Surface {
     pub point: SurfacePoint,
     /// Geometric normal facing the ray (for ray offsets).
     pub geometric_normal: Vec3,
-    /// Whether the ray arrived from the back of the surface (inside a closed object).
+    /// Whether the ray arrived on the front (outward) side of the surface, i.e. it is entering
+    /// a closed object rather than leaving it (selects `η = 1/ior` or `ior` for Snell's law).
     pub entering: bool,
     /// The material.
     pub material: Material,
@@ -272,7 +306,10 @@ fn radiance(
     acc: &mut Accumulator,
 ) {
     acc.counts.secondary += 1;
-    match trace::intersect(scene, ray) {
+    let found = timed(&mut acc.counts.secondary_time, || {
+        trace::intersect(scene, ray)
+    });
+    match found {
         None => acc.add(BACKGROUND, branch, weight * scene.settings.background),
         Some(hit) => {
             let surface = surface_at(scene, ray, &hit);
@@ -300,11 +337,20 @@ fn shade_surface(
         weight * m.ambient * scene.global_ambient,
     );
 
-    // v_l: shadow rays toward each light, only in ray-tracing mode (and only where the light
-    // could contribute diffuse or specular at all).
+    // v_l: in ray-tracing mode a shadow ray toward each light, but only where the light adds
+    // diffuse or specular at all (n·L > 0, inside a spot cone, k_d or k_s non-zero): elsewhere
+    // the light's terms are its ambient part whatever the ray finds, so the result is the same
+    // and the ray is saved. A shadowed light keeps only `f_att · s · k_a * I_la`.
     let p = &surface.point;
     let lights = &scene.lights;
-    let emit = |slot: u32, terms: lighting::LightTerms, acc: &mut Accumulator| {
+    let emit = |slot: u32,
+                mut terms: lighting::LightTerms,
+                visible: &dyn Fn() -> bool,
+                acc: &mut Accumulator| {
+        if tracing && (terms.diffuse != Vec3::ZERO || terms.specular != Vec3::ZERO) && !visible() {
+            terms.diffuse = Vec3::ZERO;
+            terms.specular = Vec3::ZERO;
+        }
         let l = slot as usize;
         acc.add(
             light_slot(l, LightTerm::Ambient),
@@ -322,35 +368,36 @@ fn shade_surface(
             weight * terms.specular,
         );
     };
+    let shadow = ShadowCounter::default();
     for light in &lights.point {
-        let visible = !tracing || {
-            p.normal.dot(light.position - p.position) <= 0.0
-                || visible_point(scene, surface, light.position, acc)
-        };
+        let terms = lighting::point(light, m, p, model, true);
         emit(
             light.slot,
-            lighting::point(light, m, p, model, visible),
+            terms,
+            &|| visible_point(scene, surface, light.position, &shadow),
             acc,
         );
     }
     for light in &lights.directional {
-        let visible = !tracing || {
-            p.normal.dot(light.to_light) <= 0.0
-                || visible_direction(scene, surface, light.to_light, acc)
-        };
+        let terms = lighting::directional(light, m, p, model, true);
         emit(
             light.slot,
-            lighting::directional(light, m, p, model, visible),
+            terms,
+            &|| visible_direction(scene, surface, light.to_light, &shadow),
             acc,
         );
     }
     for light in &lights.spot {
-        let visible = !tracing || {
-            p.normal.dot(light.position - p.position) <= 0.0
-                || visible_point(scene, surface, light.position, acc)
-        };
-        emit(light.slot, lighting::spot(light, m, p, model, visible), acc);
+        let terms = lighting::spot(light, m, p, model, true);
+        emit(
+            light.slot,
+            terms,
+            &|| visible_point(scene, surface, light.position, &shadow),
+            acc,
+        );
     }
+    acc.counts.shadow += shadow.rays.get();
+    acc.counts.shadow_time += shadow.time.get();
 
     if !tracing || depth >= scene.settings.max_depth {
         return;
@@ -399,7 +446,7 @@ fn shade_surface(
         radiance(
             scene,
             &ray,
-            weight * reflect_weight.min(Vec3::ONE),
+            weight * reflect_weight,
             depth + 1,
             first_branch(Branch::Reflected),
             acc,
@@ -407,14 +454,34 @@ fn shade_surface(
     }
 }
 
-/// Whether nothing opaque lies between the surface and a light at `position`.
+/// Shadow-ray count and time of one shading point (interior mutability, so the visibility
+/// closures can share it while the accumulator is borrowed).
+#[derive(Default)]
+struct ShadowCounter {
+    rays: std::cell::Cell<u64>,
+    time: std::cell::Cell<Duration>,
+}
+
+impl ShadowCounter {
+    /// Counts and (when detailed timing is on) times one any-hit query.
+    #[inline]
+    fn query(&self, scene: &FlatScene, ray: &Ray) -> bool {
+        self.rays.set(self.rays.get() + 1);
+        let mut time = self.time.get();
+        let blocked = timed(&mut time, || trace::occluded(scene, ray));
+        self.time.set(time);
+        blocked
+    }
+}
+
+/// Whether nothing opaque lies between the surface and a light at `position` (`v_l` of a
+/// point or spot light).
 fn visible_point(
     scene: &FlatScene,
     surface: &Surface,
     position: Vec3,
-    acc: &mut Accumulator,
+    shadow: &ShadowCounter,
 ) -> bool {
-    acc.counts.shadow += 1;
     let origin = offset_origin(surface, position - surface.point.position);
     let dir = position - origin;
     // t in (0, 1) spans the segment to the light; stop just short of the light itself.
@@ -424,22 +491,21 @@ fn visible_point(
         t_min: 0.0,
         t_max: 1.0 - 1e-4,
     };
-    !trace::occluded(scene, &ray)
+    !shadow.query(scene, &ray)
 }
 
-/// Whether nothing opaque lies in the direction of a directional light.
+/// Whether nothing opaque lies in the direction of a directional light (`v_l`: any hit).
 fn visible_direction(
     scene: &FlatScene,
     surface: &Surface,
     to_light: Vec3,
-    acc: &mut Accumulator,
+    shadow: &ShadowCounter,
 ) -> bool {
-    acc.counts.shadow += 1;
     let ray = Ray {
         origin: offset_origin(surface, to_light),
         dir: to_light,
         t_min: 0.0,
         t_max: f32::INFINITY,
     };
-    !trace::occluded(scene, &ray)
+    !shadow.query(scene, &ray)
 }

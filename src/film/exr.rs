@@ -1,0 +1,317 @@
+//! Multi-layer OpenEXR output of every buffer of a [`Film`], and a reader of that layout.
+//!
+//! One single-part, scan-line EXR file, 32-bit float everywhere (lossless ZIP compression), so
+//! the values are exactly those the renderer computed. Channels (OpenEXR "layers" are the part
+//! of a channel name before its last dot):
+//!
+//! | channels | content |
+//! |---|---|
+//! | `R`, `G`, `B` | the image: the sum of every term slot |
+//! | `background.R/G/B` | rays that left the scene (incl. via reflections/refractions) |
+//! | `emission.R/G/B` | `k_e` |
+//! | `ambient.R/G/B` | global ambient `k_a * I_ga` only |
+//! | `<light>.ambient.R/G/B` | `f_att · s · k_a * I_la` of one light |
+//! | `<light>.diffuse.R/G/B` | `f_att · s · v · k_d * I_ld · max(0, n·L)` |
+//! | `<light>.specular.R/G/B` | `f_att · s · v · k_s * I_ls · spec` |
+//! | `reflected.R/G/B`, `refracted.R/G/B` | share that arrived through the first reflection / refraction (already inside the terms above; not to be added again) |
+//! | `depth.Z` | distance from the eye to the first hit, `+∞` on a miss |
+//! | `normal.X/Y/Z` | first-hit shading normal (world space) |
+//! | `albedo.R/G/B` | first-hit `k_d` |
+//! | `object.id` | 32-bit unsigned entity index in the scene file, `4294967295` on a miss |
+//!
+//! `background + emission + ambient + Σ_lights (ambient + diffuse + specular) = RGB`.
+//!
+//! Light names come from the `Name` components, made unique and valid as channel names by
+//! [`channel_light_names`]. The header attribute `feny.lights` (a text vector) lists them in
+//! the renderer's slot order, and `feny.encoding` records the scene's 8-bit encoding, so
+//! `feny relight` can recombine the file exactly as the renderer summed it.
+
+use std::collections::HashSet;
+use std::path::Path;
+
+use exr::prelude::{
+    AnyChannel, AnyChannels, AttributeValue, Encoding as ExrEncoding, FlatSamples, Image, Layer,
+    LayerAttributes, ReadChannels, ReadLayers, Text, WritableImage,
+};
+use glam::Vec3;
+
+use super::{Film, atomic};
+use crate::error::{Error, Result};
+use crate::scene::Encoding;
+use crate::shade::{self, LightTerm};
+
+/// The three per-light terms, in slot order, as they appear in channel names.
+pub const LIGHT_TERMS: [(&str, LightTerm); 3] = [
+    ("ambient", LightTerm::Ambient),
+    ("diffuse", LightTerm::Diffuse),
+    ("specular", LightTerm::Specular),
+];
+
+/// Header attribute listing the light names in slot order.
+pub const LIGHTS_ATTRIBUTE: &str = "feny.lights";
+/// Header attribute naming the 8-bit encoding of the scene (`Direct` or `Srgb`).
+pub const ENCODING_ATTRIBUTE: &str = "feny.encoding";
+
+/// The longest light name kept (bytes), so that `<light>.specular.R` fits OpenEXR's 255-byte
+/// limit on channel names.
+const MAX_LIGHT_NAME: usize = 200;
+
+/// Light names made usable as channel prefixes: an empty name becomes `light<N>` (its slot), a
+/// NUL byte becomes `_`, an over-long name is cut at [`MAX_LIGHT_NAME`] bytes, and a name
+/// already taken by an earlier light gets `#2`, `#3`, … appended, so every light has its own
+/// channels and `--light NAME=…` always means one light. Dots are kept: channel names are
+/// split at their last two dots, so `desk.lamp.diffuse.R` is light `desk.lamp`.
+pub fn channel_light_names(names: &[String]) -> Vec<String> {
+    let mut taken = HashSet::new();
+    let mut out = Vec::with_capacity(names.len());
+    for (slot, name) in names.iter().enumerate() {
+        let mut base: String = name.replace('\0', "_");
+        if base.is_empty() {
+            base = format!("light{slot}");
+        }
+        if base.len() > MAX_LIGHT_NAME {
+            let mut cut = MAX_LIGHT_NAME;
+            while !base.is_char_boundary(cut) {
+                cut -= 1;
+            }
+            base.truncate(cut);
+        }
+        let mut unique = base.clone();
+        let mut k = 2;
+        while !taken.insert(unique.clone()) {
+            unique = format!("{base}#{k}");
+            k += 1;
+        }
+        out.push(unique);
+    }
+    out
+}
+
+/// A name as EXR text: its UTF-8 bytes (OpenEXR stores names as byte strings; UTF-8 is what
+/// OpenEXR and OpenImageIO expect).
+fn text(s: &str) -> Text {
+    Text::from_slice_unchecked(s.as_bytes())
+}
+
+fn channel(name: &str, values: Vec<f32>) -> AnyChannel<FlatSamples> {
+    AnyChannel::new(text(name), FlatSamples::F32(values))
+}
+
+/// Three channels `<prefix>.R/G/B` (or `R/G/B` for an empty prefix) of an RGB buffer.
+fn rgb_channels(
+    out: &mut Vec<AnyChannel<FlatSamples>>,
+    prefix: &str,
+    pixels: &[Vec3],
+    suffixes: [&str; 3],
+) {
+    for (axis, suffix) in suffixes.iter().enumerate() {
+        let name = if prefix.is_empty() {
+            (*suffix).to_string()
+        } else {
+            format!("{prefix}.{suffix}")
+        };
+        out.push(channel(&name, pixels.iter().map(|p| p[axis]).collect()));
+    }
+}
+
+const RGB: [&str; 3] = ["R", "G", "B"];
+const XYZ: [&str; 3] = ["X", "Y", "Z"];
+
+/// Every channel of the film, unsorted, with the light names used.
+fn film_channels(film: &Film) -> (Vec<AnyChannel<FlatSamples>>, Vec<String>) {
+    let lights = channel_light_names(&film.light_names);
+    let mut channels = Vec::with_capacity(3 * film.slots() + 20);
+    rgb_channels(&mut channels, "", &film.beauty(), RGB);
+    rgb_channels(
+        &mut channels,
+        "background",
+        film.slot(shade::BACKGROUND),
+        RGB,
+    );
+    rgb_channels(&mut channels, "emission", film.slot(shade::EMISSION), RGB);
+    rgb_channels(
+        &mut channels,
+        "ambient",
+        film.slot(shade::GLOBAL_AMBIENT),
+        RGB,
+    );
+    for (l, light) in lights.iter().enumerate() {
+        for (term, t) in LIGHT_TERMS {
+            rgb_channels(
+                &mut channels,
+                &format!("{light}.{term}"),
+                film.slot(shade::light_slot(l, t)),
+                RGB,
+            );
+        }
+    }
+    rgb_channels(&mut channels, "reflected", &film.reflected, RGB);
+    rgb_channels(&mut channels, "refracted", &film.refracted, RGB);
+    channels.push(channel("depth.Z", film.depth.clone()));
+    rgb_channels(&mut channels, "normal", &film.normal, XYZ);
+    rgb_channels(&mut channels, "albedo", &film.albedo, RGB);
+    channels.push(AnyChannel::new(
+        text("object.id"),
+        FlatSamples::U32(film.object.clone()),
+    ));
+    (channels, lights)
+}
+
+/// Writes every buffer of `film` as one multi-layer EXR at `path`, atomically (temporary file,
+/// then rename: `path` is either untouched or complete).
+pub fn write_aov(path: &Path, film: &Film, encoding: Encoding) -> Result<()> {
+    let (channels, lights) = film_channels(film);
+    let mut attributes = LayerAttributes::default();
+    attributes.other.insert(
+        text(LIGHTS_ATTRIBUTE),
+        AttributeValue::TextVector(lights.iter().map(|l| text(l)).collect()),
+    );
+    attributes.other.insert(
+        text(ENCODING_ATTRIBUTE),
+        AttributeValue::Text(text(match encoding {
+            Encoding::Direct => "Direct",
+            Encoding::Srgb => "Srgb",
+        })),
+    );
+    attributes.software_name = Some(text(concat!("feny ", env!("CARGO_PKG_VERSION"))));
+    let layer = Layer::new(
+        (film.width as usize, film.height as usize),
+        attributes,
+        ExrEncoding::SMALL_LOSSLESS,
+        AnyChannels::sort(channels.into()),
+    );
+    let image = Image::from_layer(layer);
+    atomic::write_file(path, |w| {
+        image
+            .write()
+            .to_buffered(&mut *w)
+            .map_err(std::io::Error::other)
+    })
+}
+
+/// A feny AOV file read back: every buffer as a [`Film`], plus what the header recorded.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AovFile {
+    /// The buffers; `light_names` are the names used in the channels.
+    pub film: Film,
+    /// The `R, G, B` channels as stored (equal to `film.beauty()` to float rounding).
+    pub beauty: Vec<Vec3>,
+    /// The scene's 8-bit encoding (`Direct` if the file does not say).
+    pub encoding: Encoding,
+}
+
+fn not_feny(path: &Path, what: String) -> Error {
+    Error::File {
+        path: path.to_path_buf(),
+        message: format!("not a feny AOV file: {what} (write one with `feny render … --aov`)"),
+    }
+}
+
+/// Reads an EXR written by [`write_aov`]. Other EXR files are refused with a message naming
+/// the first missing channel.
+pub fn read_aov(path: &Path) -> Result<AovFile> {
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .first_valid_layer()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| match e {
+            exr::error::Error::Io(io) => Error::io(path, "cannot read the EXR file", io),
+            other => Error::File {
+                path: path.to_path_buf(),
+                message: format!("cannot read the EXR file: {other}"),
+            },
+        })?;
+    let layer = &image.layer_data;
+    let (width, height) = (layer.size.0, layer.size.1);
+    let pixels = width * height;
+    let channels: Vec<(String, &FlatSamples)> = layer
+        .channel_data
+        .list
+        .iter()
+        .map(|c| {
+            (
+                String::from_utf8_lossy(c.name.as_slice()).into_owned(),
+                &c.sample_data,
+            )
+        })
+        .collect();
+    let find = |name: &str| channels.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
+    let floats = |name: &str| -> Result<Vec<f32>> {
+        let samples = find(name).ok_or_else(|| not_feny(path, format!("no channel `{name}`")))?;
+        Ok(samples.values_as_f32().collect())
+    };
+    let rgb = |prefix: &str, suffixes: [&str; 3]| -> Result<Vec<Vec3>> {
+        let name = |s: &str| {
+            if prefix.is_empty() {
+                s.to_string()
+            } else {
+                format!("{prefix}.{s}")
+            }
+        };
+        let (x, y, z) = (
+            floats(&name(suffixes[0]))?,
+            floats(&name(suffixes[1]))?,
+            floats(&name(suffixes[2]))?,
+        );
+        Ok((0..pixels).map(|i| Vec3::new(x[i], y[i], z[i])).collect())
+    };
+
+    let other = &layer.attributes.other;
+    let light_names: Vec<String> = match other.get(&text(LIGHTS_ATTRIBUTE)) {
+        Some(AttributeValue::TextVector(names)) => names
+            .iter()
+            .map(|t| String::from_utf8_lossy(t.as_slice()).into_owned())
+            .collect(),
+        _ => {
+            // No list (e.g. the file went through another tool): every `<x>.diffuse.R`
+            // channel names a light, in channel (alphabetical) order.
+            channels
+                .iter()
+                .filter_map(|(n, _)| n.strip_suffix(".diffuse.R").map(str::to_string))
+                .collect()
+        }
+    };
+    let encoding = match other.get(&text(ENCODING_ATTRIBUTE)) {
+        Some(AttributeValue::Text(t)) if t.as_slice() == b"Srgb" => Encoding::Srgb,
+        _ => Encoding::Direct,
+    };
+    let (w32, h32) = (
+        u32::try_from(width).map_err(|_| not_feny(path, "image too wide".into()))?,
+        u32::try_from(height).map_err(|_| not_feny(path, "image too tall".into()))?,
+    );
+    let mut film = Film::new(w32, h32, light_names.clone());
+    let set_slot = |film: &mut Film, slot: usize, values: Vec<Vec3>| {
+        film.terms[slot * pixels..(slot + 1) * pixels].copy_from_slice(&values);
+    };
+    set_slot(&mut film, shade::BACKGROUND, rgb("background", RGB)?);
+    set_slot(&mut film, shade::EMISSION, rgb("emission", RGB)?);
+    set_slot(&mut film, shade::GLOBAL_AMBIENT, rgb("ambient", RGB)?);
+    for (l, light) in light_names.iter().enumerate() {
+        for (term, t) in LIGHT_TERMS {
+            set_slot(
+                &mut film,
+                shade::light_slot(l, t),
+                rgb(&format!("{light}.{term}"), RGB)?,
+            );
+        }
+    }
+    film.reflected = rgb("reflected", RGB)?;
+    film.refracted = rgb("refracted", RGB)?;
+    film.depth = floats("depth.Z")?;
+    film.normal = rgb("normal", XYZ)?;
+    film.albedo = rgb("albedo", RGB)?;
+    film.object = match find("object.id") {
+        Some(FlatSamples::U32(ids)) => ids.clone(),
+        Some(other) => other.values_as_f32().map(|v| v as u32).collect(),
+        None => return Err(not_feny(path, "no channel `object.id`".into())),
+    };
+    let beauty = rgb("", RGB)?;
+    Ok(AovFile {
+        film,
+        beauty,
+        encoding,
+    })
+}
