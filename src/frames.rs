@@ -234,7 +234,7 @@ impl SequenceReport {
         out += &format!("\n                   animate {}", stat(&|t| t.animate));
         out += &format!("\n                   extract {}", stat(&|t| t.extract));
         out += &format!("\n                   trace   {}", stat(&|t| t.render));
-        out += &format!("\n                   write   {}", stat(&|t| t.write));
+        out += &format!("\n                   write   {}  (on a writer thread, overlapping the next trace)", stat(&|t| t.write));
         out += &format!("\n                   total   {}", stat(&|t| t.total()));
         out
     }
@@ -298,13 +298,15 @@ pub fn default_range(scene: &Scene) -> Option<FrameRange> {
 
 /// Renders the frames of `options` that this shard owns (skipping existing files with
 /// `resume`), calling `write(frame, path, film)` to write each. `write` must write `path`
-/// last and atomically (then "it exists" means "the frame is complete"). `progress` is
-/// called after each frame with the number of frames done and to do.
+/// last and atomically (then "it exists" means "the frame is complete"). It runs on a writer
+/// thread, one frame behind the renderer, so encoding and syncing a frame to disk overlaps
+/// tracing the next. `progress` is called after each frame is rendered with the number of
+/// frames done and to do.
 pub fn render_sequence(
     scene: &mut Scene,
     settings: Settings,
     options: &SequenceOptions,
-    mut write: impl FnMut(u32, &Path, &Film) -> Result<()>,
+    mut write: impl FnMut(u32, &Path, &Film) -> Result<()> + Send,
     mut progress: impl FnMut(&FrameTiming, usize, usize),
 ) -> Result<SequenceReport> {
     let started = Instant::now();
@@ -335,30 +337,57 @@ pub fn render_sequence(
     let meshes = flat::build_meshes(scene);
     report.mesh_build = t.elapsed();
 
-    for (done, &frame) in todo.iter().enumerate() {
-        let mut timing = FrameTiming {
-            frame,
-            ..FrameTiming::default()
-        };
-        let t = Instant::now();
-        anim::animate_scene(scene, anim::frame_time(frame, settings.fps));
-        timing.animate = t.elapsed();
+    // One frame in flight to the writer: memory stays at two films.
+    let (sender, receiver) = std::sync::mpsc::sync_channel::<(u32, Film)>(1);
+    let output = &options.output;
+    let (rendered, written) = std::thread::scope(|scope| {
+        let writer = scope.spawn(move || -> Result<Vec<Duration>> {
+            let mut times = Vec::new();
+            for (frame, film) in receiver {
+                let t = Instant::now();
+                write(frame, &frame_path(output, frame), &film)?;
+                times.push(t.elapsed());
+            }
+            Ok(times)
+        });
+        let mut rendered = Vec::with_capacity(todo.len());
+        for (done, &frame) in todo.iter().enumerate() {
+            let mut timing = FrameTiming {
+                frame,
+                ..FrameTiming::default()
+            };
+            let t = Instant::now();
+            anim::animate_scene(scene, anim::frame_time(frame, settings.fps));
+            timing.animate = t.elapsed();
 
-        let t = Instant::now();
-        let flat = FlatScene::extract(scene, &meshes, settings);
-        timing.extract = t.elapsed();
+            let t = Instant::now();
+            let flat = FlatScene::extract(scene, &meshes, settings);
+            timing.extract = t.elapsed();
 
-        let (film, stats): (Film, RenderStats) = render::render(&flat, &options.render, None);
-        timing.render = stats.elapsed;
-        timing.rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
-
-        let t = Instant::now();
-        write(frame, &frame_path(&options.output, frame), &film)?;
-        timing.write = t.elapsed();
-
-        report.frames.push(timing);
-        progress(&timing, done + 1, todo.len());
-    }
+            let (film, stats): (Film, RenderStats) = render::render(&flat, &options.render, None);
+            timing.render = stats.elapsed;
+            timing.rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
+            rendered.push(timing);
+            progress(&timing, done + 1, todo.len());
+            if sender.send((frame, film)).is_err() {
+                break; // the writer failed; its error is reported below
+            }
+        }
+        drop(sender);
+        let written = writer
+            .join()
+            .unwrap_or_else(|_| Err(Error::Usage("the frame writer thread panicked".into())));
+        (rendered, written)
+    });
+    let written = written?;
+    report.frames = rendered
+        .into_iter()
+        .zip(written)
+        .map(|(mut t, w)| {
+            t.write = w;
+            t
+        })
+        .collect();
     report.elapsed = started.elapsed();
     Ok(report)
 }
