@@ -220,6 +220,14 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
             "with frames, --terms PREFIX needs #s for the frame index too, e.g. `--terms out/terms_####`".into(),
         ));
     }
+    if let Some(aov) = &args.aov
+        && !frames::is_pattern(aov)
+    {
+        return Err(Error::Usage(
+            "with frames, --aov needs #s for the frame index too, e.g. `--aov out/aov_####.exr`"
+                .into(),
+        ));
+    }
     if args.time.is_some() {
         return Err(Error::Usage(
             "--time renders a still; with frames, each frame's time is its index / fps".into(),
@@ -256,11 +264,15 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     let terms = args.terms.clone();
+    let aov = args.aov.clone();
     let encoding = settings.encoding;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
-        // Terms first, the main image last: its existence marks the frame complete.
+        // Terms and AOVs first, the main image last: its existence marks the frame complete.
         if let Some(prefix) = &terms {
             write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
+        }
+        if let Some(aov) = &aov {
+            film::exr::write_aov(&frames::frame_path(aov, frame), film, encoding)?;
         }
         film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
     };

@@ -620,6 +620,7 @@ fn a_killed_sequence_resumes_to_the_same_files() {
     // the kill lands): a stale temporary of the atomic writer, and for a frame that exists.
     std::fs::write(out.join(".frame_0030.png.4000000.tmp"), b"half a png").expect("plant");
     let partial = files(&out).keys().filter(|n| !n.starts_with('.')).count();
+    eprintln!("killed while running: {interrupted}; {partial} of 60 frames were complete");
 
     let resumed = run_into("killed", true);
     assert!(resumed.status.success());
@@ -640,6 +641,37 @@ fn a_killed_sequence_resumes_to_the_same_files() {
     let again = run_into("killed", true);
     assert!(again.status.success());
     assert_eq!(files(&out), whole);
+}
+
+#[test]
+fn terms_and_aovs_follow_the_frame_pattern() {
+    let dir = TempDir::new("aovs");
+    let extra = [
+        "--terms",
+        &*dir.path("out/t_####").to_string_lossy(),
+        "--aov",
+        &*dir.path("out/aov_####.exr").to_string_lossy(),
+    ]
+    .map(str::to_owned);
+    let extra: Vec<&str> = extra.iter().map(String::as_str).collect();
+    let out = sequence(&dir, "out", "4..=5", &extra);
+    for frame in ["0004", "0005"] {
+        assert!(out.contains_key(&format!("frame_{frame}.png")), "{out:?}");
+        assert!(out.contains_key(&format!("aov_{frame}.exr")));
+        assert!(out.contains_key(&format!("t_{frame}.diffuse.png")));
+    }
+    let run = feny(&[
+        "render",
+        &dir.path("a.ron").to_string_lossy(),
+        "--frames",
+        "0..2",
+        "--aov",
+        &dir.path("one.exr").to_string_lossy(),
+        "-o",
+        &dir.path("f_#.png").to_string_lossy(),
+    ]);
+    assert!(!run.status.success());
+    assert!(run.stderr.contains("--aov needs #s"), "{}", run.stderr);
 }
 
 #[test]
