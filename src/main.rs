@@ -70,6 +70,9 @@ struct RenderArgs {
     /// multi-layer OpenEXR (channels `<light>.<term>.R/G/B`, …; for `feny relight`).
     #[arg(long, value_name = "OUT.exr")]
     aov: Option<PathBuf>,
+    /// Lossless compression of the --aov file: none (fastest, largest), rle, zip, piz.
+    #[arg(long, value_name = "KIND", default_value = "zip", value_parser = film::exr::parse_compression)]
+    aov_compression: film::exr::AovCompression,
     /// Trace primary rays one at a time instead of in 8-ray packets (same output).
     #[arg(long)]
     no_packets: bool,
@@ -91,6 +94,10 @@ struct RenderArgs {
     /// `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`.
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
+    /// After the frames, write an animated PNG preview of the whole range (at most 320 pixels
+    /// wide), once every frame of it exists (with shards: after the last one finishes).
+    #[arg(long, value_name = "OUT.png")]
+    preview: Option<PathBuf>,
     /// Render a still of an animated scene at this time in seconds (default 0).
     #[arg(long, value_name = "SECONDS")]
     time: Option<f32>,
@@ -189,7 +196,7 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     let write_time = write_start.elapsed();
     let aov_start = Instant::now();
     if let Some(aov) = &args.aov {
-        film::exr::write_aov(aov, &film, settings.encoding)?;
+        film::exr::write_aov_with(aov, &film, settings.encoding, args.aov_compression)?;
     }
     let aov_time = aov_start.elapsed();
     if !args.quiet {
@@ -303,6 +310,18 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     }
     if args.stats {
         print!("{}", report.stats_lines());
+    }
+    if let Some(preview) = &args.preview {
+        film::atomic::check_writable(preview)?;
+        match frames::write_preview(&args.output, range, settings.fps, 320, preview)? {
+            Ok(n) if !args.quiet => eprintln!("preview: {n} frames → {}", preview.display()),
+            Ok(_) => {}
+            Err(missing) => eprintln!(
+                "preview not written: {} frame(s) of {range} do not exist yet (first: {}); other shards may still be rendering",
+                missing.len(),
+                missing[0]
+            ),
+        }
     }
     Ok(())
 }
@@ -424,6 +443,15 @@ fn check_command(path: &Path) -> Result<()> {
         "  settings:  {}×{}, {} spp, {:?}, {:?} specular, {:?} encoding",
         s.width, s.height, s.samples, s.mode, s.specular, s.encoding
     );
+    let animated = world.query::<&feny::anim::Animation>().iter().count();
+    if animated > 0 {
+        let range =
+            feny::frames::default_range(&scene).map_or("none".to_string(), |r| r.to_string());
+        println!(
+            "  animation: {animated} animated entities, {} fps, frames {range}",
+            s.fps
+        );
+    }
     for m in &scene.meshes {
         if m.degenerate_skipped > 0 {
             eprintln!(
@@ -453,13 +481,15 @@ struct RelightArgs {
 }
 
 fn relight_command(args: &RelightArgs) -> Result<()> {
-    let start = Instant::now();
-    feny::relight::relight_file(&args.input, &args.lights, &args.output)?;
+    let t = feny::relight::relight_file(&args.input, &args.lights, &args.output)?;
     if !args.quiet {
+        let ms = |d: std::time::Duration| d.as_secs_f64() * 1e3;
         eprintln!(
-            "relit {} light(s) in {:.1} ms → {}",
+            "relit {} light(s) in {:.1} ms (read {:.1} ms, write {:.1} ms) → {}",
             args.lights.len(),
-            start.elapsed().as_secs_f64() * 1e3,
+            ms(t.combine),
+            ms(t.read),
+            ms(t.write),
             args.output.display()
         );
     }

@@ -139,23 +139,54 @@ pub fn apply(film: &mut Film, factors: &[Vec3]) {
 }
 
 /// The relit image: `background + emission + ambient + Σ_l m_l * (A_l + D_l + S_l)`, summed in
-/// the renderer's slot order.
+/// the renderer's slot order (so unit factors give back `film.beauty()` bit for bit). Rows of
+/// pixels are summed in parallel.
 pub fn relit_beauty(film: &Film, factors: &[Vec3]) -> Vec<Vec3> {
-    let mut out = film.sum_slots([shade::BACKGROUND, shade::EMISSION, shade::GLOBAL_AMBIENT]);
-    for (l, &m) in factors.iter().enumerate() {
-        for t in [LightTerm::Ambient, LightTerm::Diffuse, LightTerm::Specular] {
-            for (o, v) in out.iter_mut().zip(film.slot(shade::light_slot(l, t))) {
-                *o += m * *v;
+    use rayon::prelude::*;
+    let pixels = film.pixels();
+    let slots = film.slots();
+    // Per slot, its factor: 1 for the fixed slots, m_l for light l's three.
+    let scale: Vec<Vec3> = (0..slots)
+        .map(|s| {
+            if s < shade::FIXED_SLOTS {
+                Vec3::ONE
+            } else {
+                factors[(s - shade::FIXED_SLOTS) / 3]
+            }
+        })
+        .collect();
+    let mut out = vec![Vec3::ZERO; pixels];
+    let chunk = (film.width as usize).max(1) * 16;
+    out.par_chunks_mut(chunk).enumerate().for_each(|(c, rows)| {
+        let first = c * chunk;
+        for (s, &m) in scale.iter().enumerate() {
+            let slot = &film.terms[s * pixels + first..s * pixels + first + rows.len()];
+            if s < shade::FIXED_SLOTS {
+                rows.iter_mut().zip(slot).for_each(|(o, v)| *o += *v);
+            } else {
+                rows.iter_mut().zip(slot).for_each(|(o, v)| *o += m * *v);
             }
         }
-    }
+    });
     out
+}
+
+/// Where `feny relight`'s time went.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RelightTimes {
+    /// Reading and decompressing the EXR.
+    pub read: std::time::Duration,
+    /// Recombining the buffers (the relighting proper).
+    pub combine: std::time::Duration,
+    /// Encoding and writing the output.
+    pub write: std::time::Duration,
 }
 
 /// `feny relight`: reads `input` (a `--aov` EXR), applies `edits`, writes `output`: a PNG of
 /// the relit image (the scene's encoding), or, for a `.exr` name, the whole relit AOV file.
 /// Nothing is written if any edit is invalid.
-pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<()> {
+pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<RelightTimes> {
+    use std::time::Instant;
     let kind = output
         .extension()
         .and_then(|e| e.to_str())
@@ -167,19 +198,32 @@ pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<
         )));
     }
     film::atomic::check_writable(output)?;
+    let start = Instant::now();
     let mut aov = film::exr::read_aov(input)?;
+    let mut times = RelightTimes {
+        read: start.elapsed(),
+        ..Default::default()
+    };
     let factors = factors(&aov.film, edits)?;
+    let start = Instant::now();
     if kind.as_deref() == Some("exr") {
         apply(&mut aov.film, &factors);
-        film::exr::write_aov(output, &aov.film, aov.encoding)
+        times.combine = start.elapsed();
+        let start = Instant::now();
+        film::exr::write_aov(output, &aov.film, aov.encoding)?;
+        times.write = start.elapsed();
     } else {
         let image = relit_beauty(&aov.film, &factors);
+        times.combine = start.elapsed();
+        let start = Instant::now();
         film::png_out::write_png(
             output,
             aov.film.width,
             aov.film.height,
             &image,
             aov.encoding,
-        )
+        )?;
+        times.write = start.elapsed();
     }
+    Ok(times)
 }

@@ -675,6 +675,48 @@ fn terms_and_aovs_follow_the_frame_pattern() {
 }
 
 #[test]
+fn the_preview_is_an_animated_png_of_the_whole_range() {
+    let dir = TempDir::new("preview");
+    let preview = dir.path("preview.png").to_string_lossy().into_owned();
+    // Shard 0 of 2 alone: frames are missing, no preview.
+    let run_shard = |k: &str| {
+        let scene = dir.path("a.ron");
+        if !scene.exists() {
+            dir.write("a.ron", ANIMATED);
+        }
+        std::fs::create_dir_all(dir.path("out")).expect("mkdir");
+        feny(&[
+            "render",
+            &scene.to_string_lossy(),
+            "--frames",
+            "0..=5",
+            "--shard",
+            k,
+            "--preview",
+            &preview,
+            "-o",
+            &dir.path("out/f_##.png").to_string_lossy(),
+        ])
+    };
+    let first = run_shard("0/2");
+    ok(&first);
+    assert!(
+        first.stderr.contains("preview not written: 3 frame(s)"),
+        "{}",
+        first.stderr
+    );
+    assert!(!dir.path("preview.png").exists());
+    // The last shard completes the range and writes it: one fcTL chunk per frame.
+    ok(&run_shard("1/2"));
+    let bytes = std::fs::read(dir.path("preview.png")).expect("preview written");
+    let count = |tag: &[u8]| bytes.windows(4).filter(|w| *w == tag).count();
+    assert_eq!(count(b"acTL"), 1);
+    assert_eq!(count(b"fcTL"), 6);
+    let (w, h, _) = feny::film::png_out::read_rgb8(&dir.path("preview.png")).expect("decodes");
+    assert_eq!((w, h), (24, 16));
+}
+
+#[test]
 fn resume_skips_existing_frames_without_touching_them() {
     let dir = TempDir::new("skip");
     let first = sequence(&dir, "out", "0..=5", &[]);
