@@ -756,3 +756,54 @@ fn the_example_scenes_load_and_render_a_frame() {
         assert!(dir.path("f_0060.png").is_file());
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Properties over random keys.
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// 1–6 keys at strictly increasing times with values in [-100, 100].
+    fn keys() -> impl Strategy<Value = Vec<(f32, f32)>> {
+        prop::collection::vec((0.01f32..5.0, -100.0f32..100.0), 1..6).prop_map(|steps| {
+            let mut t = -1.0;
+            steps
+                .into_iter()
+                .map(|(dt, v)| {
+                    t += dt;
+                    (t, v)
+                })
+                .collect()
+        })
+    }
+
+    proptest! {
+        #[test]
+        fn every_mode_passes_through_its_keys_and_clamps(keys in keys(), before in 0.0f32..10.0) {
+            for mode in [Interpolation::Step, Interpolation::Linear, Interpolation::Smooth] {
+                let t = scalar(mode, &keys);
+                for &(time, value) in &keys {
+                    prop_assert_eq!(t.sample(time), value);
+                }
+                prop_assert_eq!(t.sample(keys[0].0 - before), keys[0].1);
+                prop_assert_eq!(t.sample(keys[keys.len() - 1].0 + before), keys[keys.len() - 1].1);
+            }
+        }
+
+        #[test]
+        fn step_and_linear_stay_between_neighbouring_keys(keys in keys(), s in 0.0f32..1.0) {
+            prop_assume!(keys.len() >= 2);
+            for i in 0..keys.len() - 1 {
+                let (t0, v0) = keys[i];
+                let (t1, v1) = keys[i + 1];
+                let time = t0 + (t1 - t0) * s;
+                let (lo, hi) = (v0.min(v1) - 1e-3, v0.max(v1) + 1e-3);
+                for mode in [Interpolation::Step, Interpolation::Linear] {
+                    let v = scalar(mode, &keys).sample(time);
+                    prop_assert!(v >= lo && v <= hi, "{:?} at {}: {} not in [{}, {}]", mode, time, v, lo, hi);
+                }
+            }
+        }
+    }
+}
