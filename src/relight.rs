@@ -81,15 +81,20 @@ pub fn parse_light_edit(s: &str) -> std::result::Result<LightEdit, String> {
 /// The per-light factor `m_l` for every light of `film`, from the edits (1 for lights not
 /// mentioned). Unknown or repeated names are errors that list the file's lights.
 pub fn factors(film: &Film, edits: &[LightEdit]) -> Result<Vec<Vec3>> {
-    let mut factors = vec![Vec3::ONE; film.light_names.len()];
-    let mut seen = vec![false; film.light_names.len()];
+    factors_for(&film.light_names, edits)
+}
+
+/// [`factors`] for lights named `names` (in slot order).
+pub fn factors_for(names: &[String], edits: &[LightEdit]) -> Result<Vec<Vec3>> {
+    let mut factors = vec![Vec3::ONE; names.len()];
+    let mut seen = vec![false; names.len()];
     let known = || {
-        if film.light_names.is_empty() {
+        if names.is_empty() {
             "the file has no lights".to_string()
         } else {
             format!(
                 "the file's lights are: {}",
-                film.light_names
+                names
                     .iter()
                     .map(|n| format!("`{n}`"))
                     .collect::<Vec<_>>()
@@ -98,8 +103,8 @@ pub fn factors(film: &Film, edits: &[LightEdit]) -> Result<Vec<Vec3>> {
         }
     };
     for edit in edits {
-        let Some(l) = film.light_names.iter().position(|n| *n == edit.name) else {
-            let hint = nearest(&edit.name, film.light_names.iter().map(String::as_str))
+        let Some(l) = names.iter().position(|n| *n == edit.name) else {
+            let hint = nearest(&edit.name, names.iter().map(String::as_str))
                 .map(|n| format!(" (did you mean `{n}`?)"))
                 .unwrap_or_default();
             return Err(Error::Usage(format!(
@@ -198,6 +203,8 @@ pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<
         )));
     }
     film::atomic::check_writable(output)?;
+    // The names first, from the header alone, so a typo fails at once.
+    factors_for(&film::exr::read_aov_light_names(input)?, edits)?;
     let start = Instant::now();
     let mut aov = film::exr::read_aov(input)?;
     let mut times = RelightTimes {

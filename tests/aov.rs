@@ -243,6 +243,10 @@ fn duplicate_dotted_and_missing_light_names_become_unique_channels() {
     aov::write_aov(&path, &film, feny::scene::Encoding::Direct).expect("write");
     let read = aov::read_aov(&path).expect("read");
     assert_eq!(read.film.light_names, ["lamp", "lamp#2", "desk.lamp"]);
+    assert_eq!(
+        aov::read_aov_light_names(&path).expect("header"),
+        ["lamp", "lamp#2", "desk.lamp"]
+    );
     // Same buffers, in the same slots.
     assert_eq!(read.film.terms, film.terms);
     let image = exr::prelude::read_all_flat_layers_from_file(&path).expect("read");

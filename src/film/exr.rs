@@ -262,6 +262,44 @@ fn not_feny(path: &Path, what: String) -> Error {
     }
 }
 
+fn read_error(path: &Path, e: exr::error::Error) -> Error {
+    match e {
+        exr::error::Error::Io(io) => Error::io(path, "cannot read the EXR file", io),
+        other => Error::File {
+            path: path.to_path_buf(),
+            message: format!("cannot read the EXR file: {other}"),
+        },
+    }
+}
+
+/// The light names of an AOV file from its header alone (fast: no pixels are read), in slot
+/// order: the `feny.lights` attribute, else every `<light>.diffuse.R` channel.
+pub fn read_aov_light_names(path: &Path) -> Result<Vec<String>> {
+    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| read_error(path, e))?;
+    let header = meta
+        .headers
+        .first()
+        .ok_or_else(|| not_feny(path, "no image part".into()))?;
+    Ok(
+        match header.own_attributes.other.get(&text(LIGHTS_ATTRIBUTE)) {
+            Some(AttributeValue::TextVector(names)) => names
+                .iter()
+                .map(|t| String::from_utf8_lossy(t.as_slice()).into_owned())
+                .collect(),
+            _ => header
+                .channels
+                .list
+                .iter()
+                .filter_map(|c| {
+                    String::from_utf8_lossy(c.name.as_slice())
+                        .strip_suffix(".diffuse.R")
+                        .map(str::to_string)
+                })
+                .collect(),
+        },
+    )
+}
+
 /// Reads an EXR written by [`write_aov`]. Other EXR files are refused with a message naming
 /// the first missing channel.
 pub fn read_aov(path: &Path) -> Result<AovFile> {
@@ -272,13 +310,7 @@ pub fn read_aov(path: &Path) -> Result<AovFile> {
         .first_valid_layer()
         .all_attributes()
         .from_file(path)
-        .map_err(|e| match e {
-            exr::error::Error::Io(io) => Error::io(path, "cannot read the EXR file", io),
-            other => Error::File {
-                path: path.to_path_buf(),
-                message: format!("cannot read the EXR file: {other}"),
-            },
-        })?;
+        .map_err(|e| read_error(path, e))?;
     let layer = &image.layer_data;
     let (width, height) = (layer.size.0, layer.size.1);
     let pixels = width * height;
