@@ -12,6 +12,10 @@
 //!   ──trace──▶ hits ──shade──▶ term slots ──render──▶ Film ──film──▶ PNG / EXR files
 //! ```
 //!
+//! An animation runs the same stages per frame after `anim::animate` has written the frame's
+//! keyframed values into the world; `frames` drives that loop (range, shard, resume), parsing
+//! the scene and building the mesh BVHs once for all frames.
+//!
 //! ```
 //! let source = r#"(
 //!     entities: [
