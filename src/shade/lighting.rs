@@ -195,7 +195,10 @@ pub fn spot(
 }
 
 #[cfg(test)]
-#[allow(clippy::excessive_precision, reason = "the spec's worked values, digit for digit")]
+#[allow(
+    clippy::excessive_precision,
+    reason = "the spec's worked values, digit for digit"
+)]
 mod tests {
     //! The worked values of `spec/lighting.md`.
     use super::*;
