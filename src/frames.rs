@@ -98,14 +98,15 @@ pub fn frame_path(pattern: &Path, frame: u32) -> PathBuf {
 }
 
 /// Removes temporary files that an interrupted run left for the given frames' outputs (the
-/// atomic writer's `.<name>.<pid>.tmp` beside each output; a live process of another shard
-/// never writes these frames). Returns how many were removed.
+/// atomic writer's `.<name>.<pid>.tmp` beside each output, or `.<prefix>.<rest>.<pid>.tmp`
+/// for a `--terms` prefix pattern; a live process of another shard never writes these
+/// frames). Returns how many were removed.
 pub fn remove_stale_temporaries(pattern: &Path, frames: &[u32]) -> usize {
     let folder = match pattern.parent().filter(|p| !p.as_os_str().is_empty()) {
         Some(p) => p.to_path_buf(),
         None => PathBuf::from("."),
     };
-    let wanted: std::collections::HashSet<String> = frames
+    let wanted: Vec<String> = frames
         .iter()
         .filter_map(|&f| {
             frame_path(pattern, f)
@@ -123,13 +124,15 @@ pub fn remove_stale_temporaries(pattern: &Path, frames: &[u32]) -> usize {
         let Some(stem) = name.strip_suffix(".tmp") else {
             continue;
         };
-        // `.frame_0007.png.12345` → prefix `.frame_0007.png.` and a pid.
+        // `.frame_0007.png.12345` → `.frame_0007.png.` and a pid.
         let Some(dot) = stem.rfind('.') else { continue };
         let (prefix, pid) = (&stem[..=dot], &stem[dot + 1..]);
         if name.ends_with(&ours) || pid.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
             continue;
         }
-        if wanted.contains(prefix) && std::fs::remove_file(entry.path()).is_ok() {
+        if wanted.iter().any(|w| prefix.starts_with(w.as_str()))
+            && std::fs::remove_file(entry.path()).is_ok()
+        {
             removed += 1;
         }
     }
@@ -147,6 +150,9 @@ pub struct SequenceOptions {
     pub resume: bool,
     /// Output pattern (with `#`s).
     pub output: PathBuf,
+    /// Patterns of the frames' other outputs (`--terms` prefix, `--aov`): `resume` removes
+    /// their stale temporaries too.
+    pub also: Vec<PathBuf>,
     /// How to render each frame.
     pub render: RenderOptions,
 }
@@ -317,7 +323,10 @@ pub fn render_sequence(
     let frames = shard_frames(options.range, options.shard);
     report.planned = frames.len();
     if options.resume {
-        report.stale_removed = remove_stale_temporaries(&options.output, &frames);
+        report.stale_removed = std::iter::once(&options.output)
+            .chain(&options.also)
+            .map(|p| remove_stale_temporaries(p, &frames))
+            .sum();
     }
     let todo: Vec<u32> = frames
         .into_iter()

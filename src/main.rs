@@ -257,6 +257,7 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         shard,
         resume: args.resume,
         output: args.output.clone(),
+        also: args.terms.iter().chain(&args.aov).cloned().collect(),
         render: RenderOptions {
             threads: args.threads,
             packets: !args.no_packets,

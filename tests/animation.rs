@@ -660,6 +660,21 @@ fn terms_and_aovs_follow_the_frame_pattern() {
         assert!(out.contains_key(&format!("aov_{frame}.exr")));
         assert!(out.contains_key(&format!("t_{frame}.diffuse.png")));
     }
+    // Stale temporaries of every output kind are removed on resume; others' files are kept.
+    for stale in [
+        ".t_0005.diffuse.png.4000001.tmp",
+        ".aov_0004.exr.4000002.tmp",
+        ".frame_0004.png.4000003.tmp",
+    ] {
+        std::fs::write(dir.path("out").join(stale), b"partial").expect("plant");
+    }
+    std::fs::write(dir.path("out/.frame_0009.png.4000004.tmp"), b"not ours").expect("plant");
+    let mut resume = extra.clone();
+    resume.push("--resume");
+    let after = sequence(&dir, "out", "4..=5", &resume);
+    let mut expected = out.clone();
+    expected.insert(".frame_0009.png.4000004.tmp".into(), b"not ours".to_vec());
+    assert_eq!(after, expected);
     let run = feny(&[
         "render",
         &dir.path("a.ron").to_string_lossy(),
