@@ -326,9 +326,13 @@ pub fn read_aov(path: &Path) -> Result<AovFile> {
         })
         .collect();
     let find = |name: &str| channels.iter().find(|(n, _)| n == name).map(|(_, s)| *s);
-    let floats = |name: &str| -> Result<Vec<f32>> {
+    // A channel's values as f32, borrowed when stored as f32 (feny's files), else converted.
+    let floats = |name: &str| -> Result<std::borrow::Cow<'_, [f32]>> {
         let samples = find(name).ok_or_else(|| not_feny(path, format!("no channel `{name}`")))?;
-        Ok(samples.values_as_f32().collect())
+        Ok(match samples {
+            FlatSamples::F32(v) => std::borrow::Cow::Borrowed(v.as_slice()),
+            other => std::borrow::Cow::Owned(other.values_as_f32().collect()),
+        })
     };
     let rgb = |prefix: &str, suffixes: [&str; 3]| -> Result<Vec<Vec3>> {
         let name = |s: &str| {
@@ -387,7 +391,7 @@ pub fn read_aov(path: &Path) -> Result<AovFile> {
     }
     film.reflected = rgb("reflected", RGB)?;
     film.refracted = rgb("refracted", RGB)?;
-    film.depth = floats("depth.Z")?;
+    film.depth = floats("depth.Z")?.into_owned();
     film.normal = rgb("normal", XYZ)?;
     film.albedo = rgb("albedo", RGB)?;
     film.object = match find("object.id") {
