@@ -34,16 +34,17 @@
 //! ```
 #![warn(missing_docs)]
 
-pub mod accel;
-pub mod anim;
 pub mod error;
-pub mod film;
-pub mod flat;
-pub mod frames;
-pub mod relight;
-pub mod render;
+pub mod accel;
 pub mod scene;
-pub mod shade;
+pub mod anim;
+pub mod flat;
 pub mod trace;
+pub mod shade;
+pub mod render;
+pub mod film;
+pub mod relight;
+pub mod frames;
+pub mod throughput;
 
 pub use error::{Error, Result};

@@ -6,6 +6,8 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+mod bench_cmd;
+
 use feny::error::{Error, Result};
 use feny::film::{self, Film};
 use feny::flat::{self, FlatScene};
@@ -30,6 +32,8 @@ enum Command {
     },
     /// Recombine a `render --aov` EXR with new light colours, without tracing.
     Relight(RelightArgs),
+    /// Measure ray throughput (closest hit, packets, occlusion) on a mesh or a scene's triangles.
+    Bench(bench_cmd::BenchArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -108,6 +112,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Render(args) => render_command(&args),
         Command::Check { scene } => check_command(&scene),
+        Command::Bench(args) => bench_cmd::run(&args),
         Command::Relight(args) => relight_command(&args),
     };
     match result {
@@ -452,6 +457,11 @@ fn check_command(path: &Path) -> Result<()> {
             "  animation: {animated} animated entities, {} fps, frames {range}",
             s.fps
         );
+    }
+    // Bottom-level BVHs, as a render builds them (once per mesh file).
+    let accels = flat::build_meshes(&scene);
+    for (asset, accel) in scene.meshes.iter().zip(&accels) {
+        println!("  bvh {}: {}", asset.path.display(), accel.bvh.stats());
     }
     for m in &scene.meshes {
         if m.degenerate_skipped > 0 {

@@ -1,0 +1,656 @@
+//! Binned SAH builder (Wald, "On fast Construction of SAH-based Bounding Volume
+//! Hierarchies", IRT 2007): centroids binned on all three axes, the split with the
+//! lowest surface-area cost kept, leaf cost counted in blocks of `block` primitives
+//! (Embree's `sahBlockSize`). Subtrees with many primitives are built in parallel
+//! (`rayon::join`), and binning of large nodes runs on `rayon` chunks. The binary tree
+//! is then collapsed into `WIDTH`-wide nodes by repeatedly opening the child of largest
+//! area.
+
+use rayon::prelude::*;
+use wide::f32x4;
+
+use super::Aabb;
+use super::node::{EMPTY, Node, WIDTH};
+
+/// Most SAH bins per axis (used for large nodes; small nodes use fewer).
+const MAX_BINS: usize = 32;
+/// Below this many primitives a subtree is built on one thread.
+const PAR_SUBTREE: usize = 4096;
+/// Above this many primitives the binning pass itself is split over threads.
+const PAR_BINNING: usize = 65536;
+/// Beyond this binary depth, splits fall back to the object median, which bounds the
+/// tree depth by `MAX_SAH_DEPTH + log2(n)` (keeps the traversal stacks fixed-size).
+const MAX_SAH_DEPTH: u32 = 40;
+/// Traversal stack entries: enough for a tree of depth `MAX_SAH_DEPTH + 32`
+/// (`WIDTH - 1` pushes per level + 1).
+pub(crate) const STACK_SIZE: usize = (WIDTH - 1) * (MAX_SAH_DEPTH as usize + 32) + 8;
+
+/// Bins per axis for a node of `n` primitives.
+#[inline(always)]
+fn bins_for(n: usize) -> usize {
+    if n >= 1024 {
+        32
+    } else if n >= 48 {
+        16
+    } else {
+        8
+    }
+}
+
+/// Bounds of one primitive (`x, y, z, 0`).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct PrimRef {
+    pub lo: f32x4,
+    pub hi: f32x4,
+}
+
+impl PrimRef {
+    /// From corner coordinates.
+    pub fn new(lo: [f32; 3], hi: [f32; 3]) -> Self {
+        PrimRef {
+            lo: f32x4::from([lo[0], lo[1], lo[2], 0.0]),
+            hi: f32x4::from([hi[0], hi[1], hi[2], 0.0]),
+        }
+    }
+}
+
+/// Cost model and leaf limits.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Params {
+    pub max_leaf: usize,
+    /// Leaf cost granularity; a power of two.
+    pub block: usize,
+    pub trav_cost: f32,
+    pub isect_cost: f32,
+}
+
+/// Binary node: interior when `count == 0` (`a`, `b` = children), else a leaf over
+/// primitives `a .. a + count` of the reordered arrays.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BinNode {
+    pub lo: f32x4,
+    pub hi: f32x4,
+    pub a: u32,
+    pub b: u32,
+    pub count: u32,
+}
+
+impl BinNode {
+    pub fn aabb(&self) -> Aabb {
+        let (l, h) = (self.lo.to_array(), self.hi.to_array());
+        Aabb::new(
+            glam::Vec3::new(l[0], l[1], l[2]),
+            glam::Vec3::new(h[0], h[1], h[2]),
+        )
+    }
+}
+
+/// Half the surface area.
+#[inline(always)]
+fn area(lo: f32x4, hi: f32x4) -> f32 {
+    let d = (hi - lo).fast_max(f32x4::ZERO).to_array();
+    d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+}
+
+const INF4: f32x4 = f32x4::splat(f32::INFINITY);
+const NINF4: f32x4 = f32x4::splat(f32::NEG_INFINITY);
+
+/// Bounds and centroid bounds (centroids as `lo + hi`) of a set of primitives.
+#[derive(Clone, Copy)]
+struct Info {
+    lo: f32x4,
+    hi: f32x4,
+    clo: f32x4,
+    chi: f32x4,
+}
+
+impl Info {
+    const EMPTY: Info = Info {
+        lo: INF4,
+        hi: NINF4,
+        clo: INF4,
+        chi: NINF4,
+    };
+    #[inline(always)]
+    fn grow(&mut self, p: &PrimRef) {
+        let c = p.lo + p.hi;
+        self.lo = self.lo.fast_min(p.lo);
+        self.hi = self.hi.fast_max(p.hi);
+        self.clo = self.clo.fast_min(c);
+        self.chi = self.chi.fast_max(c);
+    }
+    fn merge(self, o: Info) -> Info {
+        Info {
+            lo: self.lo.fast_min(o.lo),
+            hi: self.hi.fast_max(o.hi),
+            clo: self.clo.fast_min(o.clo),
+            chi: self.chi.fast_max(o.chi),
+        }
+    }
+}
+
+fn info_seq(prims: &[PrimRef]) -> Info {
+    let mut i = Info::EMPTY;
+    for p in prims {
+        i.grow(p);
+    }
+    i
+}
+
+fn info(prims: &[PrimRef]) -> Info {
+    if prims.len() >= PAR_BINNING {
+        prims
+            .par_chunks(PAR_BINNING / 4)
+            .map(info_seq)
+            .reduce(|| Info::EMPTY, Info::merge)
+    } else {
+        info_seq(prims)
+    }
+}
+
+/// Per-axis bins (only the first `nb` are used for a node).
+#[derive(Clone)]
+pub(crate) struct Bins {
+    lo: [[f32x4; MAX_BINS]; 3],
+    hi: [[f32x4; MAX_BINS]; 3],
+    n: [[u32; MAX_BINS]; 3],
+}
+
+impl Bins {
+    fn new() -> Box<Self> {
+        Box::new(Bins {
+            lo: [[INF4; MAX_BINS]; 3],
+            hi: [[NINF4; MAX_BINS]; 3],
+            n: [[0; MAX_BINS]; 3],
+        })
+    }
+    fn reset(&mut self, nb: usize) {
+        for a in 0..3 {
+            self.lo[a][..nb].fill(INF4);
+            self.hi[a][..nb].fill(NINF4);
+            self.n[a][..nb].fill(0);
+        }
+    }
+    fn merge(mut self: Box<Self>, o: Box<Bins>) -> Box<Bins> {
+        for a in 0..3 {
+            for k in 0..MAX_BINS {
+                self.lo[a][k] = self.lo[a][k].fast_min(o.lo[a][k]);
+                self.hi[a][k] = self.hi[a][k].fast_max(o.hi[a][k]);
+                self.n[a][k] += o.n[a][k];
+            }
+        }
+        self
+    }
+}
+
+/// Bin mapping of the centroids (`lo + hi`, i.e. twice the centre).
+#[derive(Clone, Copy)]
+struct Mapping {
+    clo: f32x4,
+    scale: f32x4,
+    top: f32x4,
+}
+
+impl Mapping {
+    fn new(i: &Info, nb: usize) -> Self {
+        let ext = (i.chi - i.clo).to_array();
+        let s = |e: f32| {
+            if e > 0.0 {
+                nb as f32 * (1.0 - 1e-6) / e
+            } else {
+                0.0
+            }
+        };
+        Mapping {
+            clo: i.clo,
+            scale: f32x4::from([s(ext[0]), s(ext[1]), s(ext[2]), 0.0]),
+            top: f32x4::splat((nb - 1) as f32),
+        }
+    }
+    /// Bin index per axis (lane 3 unused).
+    #[inline(always)]
+    fn bin(&self, p: &PrimRef) -> [i32; 4] {
+        ((p.lo + p.hi - self.clo) * self.scale)
+            .fast_max(f32x4::ZERO)
+            .fast_min(self.top)
+            .fast_trunc_int()
+            .to_array()
+    }
+}
+
+fn bin_seq(prims: &[PrimRef], m: &Mapping, b: &mut Bins) {
+    for p in prims {
+        let k = m.bin(p);
+        for a in 0..3 {
+            let k = k[a] as usize;
+            b.lo[a][k] = b.lo[a][k].fast_min(p.lo);
+            b.hi[a][k] = b.hi[a][k].fast_max(p.hi);
+            b.n[a][k] += 1;
+        }
+    }
+}
+
+/// Outcome of [`split`].
+enum Split {
+    Leaf,
+    /// `..mid` go left; bounds of both sides.
+    Inner(usize, Info, Info),
+}
+
+fn median_split(prims: &[PrimRef], p: &Params) -> Split {
+    let n = prims.len();
+    if n <= p.max_leaf {
+        return Split::Leaf;
+    }
+    let mid = n / 2;
+    Split::Inner(mid, info_seq(&prims[..mid]), info_seq(&prims[mid..]))
+}
+
+/// Nodes of at most this many primitives are split by a full SAH sweep over the
+/// primitives sorted by centroid (exact, and it keeps leaves full: block costs favour
+/// splits at multiples of 4).
+const SMALL_SWEEP: usize = 16;
+
+/// Exact SAH sweep for small nodes (`n <= SMALL_SWEEP`).
+fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
+    let n = prims.len();
+    let shift = p.block.trailing_zeros();
+    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f32;
+    let mut orders = [[0u8; SMALL_SWEEP]; 3];
+    let mut best = (f32::INFINITY, 0usize, 0usize);
+    for (a, ord) in orders.iter_mut().enumerate() {
+        let key = |i: u8| {
+            let pr = &prims[i as usize];
+            (pr.lo + pr.hi).as_array()[a]
+        };
+        for i in 0..n {
+            ord[i] = i as u8;
+        }
+        for i in 1..n {
+            let x = ord[i];
+            let kx = key(x);
+            let mut j = i;
+            while j > 0 && key(ord[j - 1]) > kx {
+                ord[j] = ord[j - 1];
+                j -= 1;
+            }
+            ord[j] = x;
+        }
+        let mut rcost = [0f32; SMALL_SWEEP];
+        let (mut lo, mut hi) = (INF4, NINF4);
+        for k in (1..n).rev() {
+            let pr = &prims[ord[k] as usize];
+            lo = lo.fast_min(pr.lo);
+            hi = hi.fast_max(pr.hi);
+            rcost[k] = area(lo, hi) * blocks(n - k);
+        }
+        let (mut lo, mut hi) = (INF4, NINF4);
+        for k in 1..n {
+            let pr = &prims[ord[k - 1] as usize];
+            lo = lo.fast_min(pr.lo);
+            hi = hi.fast_max(pr.hi);
+            let c = area(lo, hi) * blocks(k) + rcost[k];
+            if c < best.0 {
+                best = (c, a, k);
+            }
+        }
+    }
+    let (cost, a, k) = best;
+    if n <= p.max_leaf {
+        let parea = area(inf.lo, inf.hi);
+        let sah = if parea > 0.0 {
+            p.trav_cost + p.isect_cost * cost / parea
+        } else {
+            f32::INFINITY
+        };
+        if blocks(n) * p.isect_cost <= sah {
+            return Split::Leaf;
+        }
+    }
+    let mut tp = [prims[0]; SMALL_SWEEP];
+    let mut ti = [0u32; SMALL_SWEEP];
+    for (i, &o) in orders[a][..n].iter().enumerate() {
+        tp[i] = prims[o as usize];
+        ti[i] = ids[o as usize];
+    }
+    prims.copy_from_slice(&tp[..n]);
+    ids.copy_from_slice(&ti[..n]);
+    Split::Inner(k, info_seq(&prims[..k]), info_seq(&prims[k..]))
+}
+
+/// Decides how to treat a node and reorders its primitives for a split.
+fn split(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    inf: &Info,
+    depth: u32,
+    p: &Params,
+    bins: &mut Bins,
+) -> Split {
+    let n = prims.len();
+    if n <= 1 {
+        return Split::Leaf;
+    }
+    // blocks of `p.block` (a power of two) primitives, without an integer division
+    let shift = p.block.trailing_zeros();
+    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f32;
+    if depth >= MAX_SAH_DEPTH {
+        return median_split(prims, p);
+    }
+    if n <= SMALL_SWEEP {
+        return sweep_split(prims, ids, inf, p);
+    }
+    let nb = bins_for(n);
+    let m = Mapping::new(inf, nb);
+    let scale = m.scale.to_array();
+    if scale[0] == 0.0 && scale[1] == 0.0 && scale[2] == 0.0 {
+        return median_split(prims, p);
+    }
+    if n >= PAR_BINNING {
+        let par = prims
+            .par_chunks(PAR_BINNING / 4)
+            .map(|c| {
+                let mut b = Bins::new();
+                bin_seq(c, &m, &mut b);
+                b
+            })
+            .reduce(Bins::new, Bins::merge);
+        *bins = *par;
+    } else {
+        bins.reset(nb);
+        bin_seq(prims, &m, bins);
+    }
+    let mut best = (f32::INFINITY, 0usize, 0usize);
+    for a in 0..3 {
+        if scale[a] == 0.0 {
+            continue;
+        }
+        // right-to-left sweep
+        let mut rcost = [0.0f32; MAX_BINS];
+        let mut rlo = INF4;
+        let mut rhi = NINF4;
+        let mut rn = 0usize;
+        for k in (1..nb).rev() {
+            rlo = rlo.fast_min(bins.lo[a][k]);
+            rhi = rhi.fast_max(bins.hi[a][k]);
+            rn += bins.n[a][k] as usize;
+            rcost[k] = area(rlo, rhi) * blocks(rn);
+        }
+        let mut llo = INF4;
+        let mut lhi = NINF4;
+        let mut ln = 0usize;
+        for k in 1..nb {
+            llo = llo.fast_min(bins.lo[a][k - 1]);
+            lhi = lhi.fast_max(bins.hi[a][k - 1]);
+            ln += bins.n[a][k - 1] as usize;
+            if ln == 0 || ln == n {
+                continue;
+            }
+            let c = area(llo, lhi) * blocks(ln) + rcost[k];
+            if c < best.0 {
+                best = (c, a, k);
+            }
+        }
+    }
+    if !best.0.is_finite() {
+        return median_split(prims, p);
+    }
+    if n <= p.max_leaf {
+        let parea = area(inf.lo, inf.hi);
+        let leaf = blocks(n) * p.isect_cost;
+        let sah = if parea > 0.0 {
+            p.trav_cost + p.isect_cost * best.0 / parea
+        } else {
+            f32::INFINITY
+        };
+        if leaf <= sah {
+            return Split::Leaf;
+        }
+    }
+    let (_, a, k) = best;
+    let k = k as i32;
+    // in-place partition of both arrays, with the bounds of both sides
+    let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+    let mut i = 0;
+    let mut j = n;
+    while i < j {
+        let pr = prims[i];
+        if m.bin(&pr)[a] < k {
+            li.grow(&pr);
+            i += 1;
+        } else {
+            ri.grow(&pr);
+            j -= 1;
+            prims.swap(i, j);
+            ids.swap(i, j);
+        }
+    }
+    if i == 0 || i == n {
+        median_split(prims, p)
+    } else {
+        Split::Inner(i, li, ri)
+    }
+}
+
+fn leaf(inf: &Info, offset: usize, n: usize) -> BinNode {
+    BinNode {
+        lo: inf.lo,
+        hi: inf.hi,
+        a: offset as u32,
+        b: 0,
+        count: n as u32,
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn rec_seq(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    offset: usize,
+    depth: u32,
+    inf: &Info,
+    p: &Params,
+    out: &mut Vec<BinNode>,
+    bins: &mut Bins,
+) -> u32 {
+    let idx = out.len();
+    match split(prims, ids, inf, depth, p, bins) {
+        Split::Leaf => out.push(leaf(inf, offset, prims.len())),
+        Split::Inner(mid, li, ri) => {
+            out.push(leaf(inf, 0, 0));
+            let (pl, pr) = prims.split_at_mut(mid);
+            let (il, ir) = ids.split_at_mut(mid);
+            let l = rec_seq(pl, il, offset, depth + 1, &li, p, out, bins);
+            let r = rec_seq(pr, ir, offset + mid, depth + 1, &ri, p, out, bins);
+            out[idx].a = l;
+            out[idx].b = r;
+        }
+    }
+    idx as u32
+}
+
+/// The top of the tree built in parallel; its leaves are sequentially built subtrees.
+enum Top {
+    Inner(Info, Box<Top>, Box<Top>),
+    Local(Vec<BinNode>),
+}
+
+fn rec_par(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    offset: usize,
+    depth: u32,
+    inf: &Info,
+    p: &Params,
+) -> Top {
+    let mut bins = Bins::new();
+    if prims.len() < PAR_SUBTREE {
+        let mut v = Vec::with_capacity(2 * prims.len() / p.max_leaf.max(1) + 2);
+        rec_seq(prims, ids, offset, depth, inf, p, &mut v, &mut bins);
+        return Top::Local(v);
+    }
+    match split(prims, ids, inf, depth, p, &mut bins) {
+        Split::Leaf => Top::Local(vec![leaf(inf, offset, prims.len())]),
+        Split::Inner(mid, li, ri) => {
+            drop(bins);
+            let (pl, pr) = prims.split_at_mut(mid);
+            let (il, ir) = ids.split_at_mut(mid);
+            let (l, r) = rayon::join(
+                || rec_par(pl, il, offset, depth + 1, &li, p),
+                || rec_par(pr, ir, offset + mid, depth + 1, &ri, p),
+            );
+            Top::Inner(*inf, Box::new(l), Box::new(r))
+        }
+    }
+}
+
+fn flatten(t: Top, out: &mut Vec<BinNode>) -> u32 {
+    match t {
+        Top::Local(v) => {
+            let base = out.len() as u32;
+            out.extend(v.into_iter().map(|mut n| {
+                if n.count == 0 {
+                    n.a += base;
+                    n.b += base;
+                }
+                n
+            }));
+            base
+        }
+        Top::Inner(inf, l, r) => {
+            let idx = out.len();
+            out.push(leaf(&inf, 0, 0));
+            let a = flatten(*l, out);
+            let b = flatten(*r, out);
+            out[idx].a = a;
+            out[idx].b = b;
+            idx as u32
+        }
+    }
+}
+
+/// Builds the binary tree over `prims` (reordered together with `ids`). Node 0 is the
+/// root; empty input gives an empty vector.
+pub(crate) fn build_binary(prims: &mut [PrimRef], ids: &mut [u32], p: &Params) -> Vec<BinNode> {
+    if prims.is_empty() {
+        return Vec::new();
+    }
+    let inf = info(prims);
+    let top = rec_par(prims, ids, 0, 0, &inf, p);
+    let mut out = Vec::with_capacity(2 * prims.len() / p.max_leaf.max(1) + 2);
+    flatten(top, &mut out);
+    out
+}
+
+/// Collapses the binary tree into `WIDTH`-wide nodes in depth-first order; `emit(start,
+/// count)` is called for every leaf in that same order and returns its child
+/// reference. Returns the nodes and the root reference (`EMPTY` for an empty tree,
+/// a leaf reference for a single-leaf tree, otherwise 0).
+pub(crate) fn collapse<F: FnMut(u32, u32) -> u32>(
+    bin: &[BinNode],
+    mut emit: F,
+) -> (Vec<Node>, u32) {
+    let mut nodes = Vec::with_capacity(bin.len() / 3 + 1);
+    if bin.is_empty() {
+        return (nodes, EMPTY);
+    }
+    if bin[0].count > 0 {
+        // a single leaf: wrap it in a node so that every leaf is reached by a box test
+        let mut n = Node::empty();
+        n.set_box(0, &bin[0].aabb());
+        n.child[0] = emit(bin[0].a, bin[0].count);
+        nodes.push(n);
+        return (nodes, 0);
+    }
+    let root = collapse_rec(bin, 0, &mut nodes, &mut emit);
+    (nodes, root)
+}
+
+fn collapse_rec<F: FnMut(u32, u32) -> u32>(
+    bin: &[BinNode],
+    i: u32,
+    nodes: &mut Vec<Node>,
+    emit: &mut F,
+) -> u32 {
+    let b = &bin[i as usize];
+    if b.count > 0 {
+        return emit(b.a, b.count);
+    }
+    let mut ch = [0u32; WIDTH];
+    ch[0] = b.a;
+    ch[1] = b.b;
+    let mut n = 2;
+    while n < WIDTH {
+        // open the interior child with the largest surface area
+        let mut best = None;
+        let mut best_area = -1.0;
+        for (k, &c) in ch[..n].iter().enumerate() {
+            let cb = &bin[c as usize];
+            if cb.count == 0 {
+                let a = area(cb.lo, cb.hi);
+                if a > best_area {
+                    best_area = a;
+                    best = Some(k);
+                }
+            }
+        }
+        let Some(k) = best else { break };
+        let cb = bin[ch[k] as usize];
+        ch[k] = cb.a;
+        ch[n] = cb.b;
+        n += 1;
+    }
+    let idx = nodes.len();
+    nodes.push(Node::empty());
+    for k in 0..n {
+        let r = collapse_rec(bin, ch[k], nodes, emit);
+        let node = &mut nodes[idx];
+        node.set_box(k, &bin[ch[k] as usize].aabb());
+        node.child[k] = r;
+    }
+    idx as u32
+}
+
+/// Depth, SAH cost and leaf count of a collapsed tree. `leaf_cost(ref)` gives the
+/// intersection cost of a leaf (in blocks).
+pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
+    nodes: &[Node],
+    root: u32,
+    leaf_cost: F,
+) -> (usize, f64, usize) {
+    use super::node::LEAF_BIT;
+    if root == EMPTY {
+        return (0, 0.0, 0);
+    }
+    if root & LEAF_BIT != 0 {
+        return (1, leaf_cost(root), 1);
+    }
+    let root_area = nodes[root as usize]
+        .bounds()
+        .surface_area()
+        .max(f32::MIN_POSITIVE) as f64;
+    let mut max_depth = 0;
+    let mut sah = 0.0;
+    let mut leaves = 0;
+    let mut stack = vec![(root, 1usize, root_area)];
+    while let Some((r, d, a)) = stack.pop() {
+        max_depth = max_depth.max(d);
+        sah += a / root_area;
+        let n = &nodes[r as usize];
+        for k in 0..WIDTH {
+            let c = n.child[k];
+            if c == EMPTY {
+                continue;
+            }
+            let ca = n.child_box(k).surface_area() as f64;
+            if c & LEAF_BIT != 0 {
+                leaves += 1;
+                sah += leaf_cost(c) * ca / root_area;
+                max_depth = max_depth.max(d + 1);
+            } else {
+                stack.push((c, d + 1, ca));
+            }
+        }
+    }
+    (max_depth, sah, leaves)
+}

@@ -1,0 +1,177 @@
+//! Generic BVH over boxes, for the top level of a scene.
+
+use std::time::Instant;
+
+use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
+use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of};
+use super::traverse::{PacketRays, octant_groups, traverse, traverse_packet};
+use super::{Aabb, BvhStats, PACKET_LANES, Ray, RayPacket};
+
+/// Generic 8-wide BVH over items given by their boxes (one item per leaf, so every
+/// item is box-tested before its `leaf` callback runs).
+///
+/// Items whose box is empty or contains a NaN at build time are left out of the tree
+/// and never reported; [`Bvh::refit`] cannot bring them back (rebuild instead).
+#[derive(Clone, Debug)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    root: u32,
+    items: usize,
+    stats: BvhStats,
+}
+
+impl Bvh {
+    /// Binned SAH build over `boxes` (item `i` = `boxes[i]`).
+    pub fn build(boxes: &[Aabb]) -> Bvh {
+        let t0 = Instant::now();
+        let mut prims = Vec::with_capacity(boxes.len());
+        let mut ids = Vec::with_capacity(boxes.len());
+        for (i, b) in boxes.iter().enumerate() {
+            if !b.is_empty() && b.min.is_finite() && b.max.is_finite() {
+                prims.push(PrimRef::new(b.min.to_array(), b.max.to_array()));
+                ids.push(i as u32);
+            }
+        }
+        let params = Params {
+            max_leaf: 1,
+            block: 1,
+            trav_cost: 1.0,
+            isect_cost: 1.0,
+        };
+        let bin = build_binary(&mut prims, &mut ids, &params);
+        let (nodes, root) = collapse(&bin, |start, _| LEAF_BIT | ids[start as usize]);
+        let (max_depth, sah_cost, leaves) = tree_stats(&nodes, root, |_| 1.0);
+        let bytes = nodes.len() * std::mem::size_of::<Node>();
+        let stats = BvhStats {
+            primitives: boxes.len(),
+            primitives_in_tree: prims.len(),
+            nodes: nodes.len(),
+            leaves,
+            leaf_blocks: 0,
+            leaf_fill: 0.0,
+            max_depth,
+            sah_cost,
+            bytes,
+            bytes_per_triangle: bytes as f64 / boxes.len().max(1) as f64,
+            build_ms: t0.elapsed().as_secs_f64() * 1e3,
+        };
+        Bvh {
+            nodes,
+            root,
+            items: boxes.len(),
+            stats,
+        }
+    }
+
+    /// Updates the node boxes for moved items (same item count and order as the
+    /// build; a `boxes` slice of another length leaves the tree unchanged).
+    /// The tree topology is kept, so its quality degrades with large motions.
+    pub fn refit(&mut self, boxes: &[Aabb]) {
+        if boxes.len() != self.items {
+            return;
+        }
+        // nodes are in depth-first pre-order: children have larger indices
+        for i in (0..self.nodes.len()).rev() {
+            for k in 0..WIDTH {
+                let c = self.nodes[i].child[k];
+                if c == EMPTY {
+                    continue;
+                }
+                let b = if c & LEAF_BIT != 0 {
+                    boxes[(c & !LEAF_BIT) as usize]
+                } else {
+                    self.nodes[c as usize].bounds()
+                };
+                self.nodes[i].set_box(k, &b);
+            }
+        }
+    }
+
+    /// Number of items given to the build.
+    pub fn len(&self) -> usize {
+        self.items
+    }
+
+    /// True when built over no items.
+    pub fn is_empty(&self) -> bool {
+        self.items == 0
+    }
+
+    /// Union of the boxes in the tree.
+    pub fn bounds(&self) -> Aabb {
+        if self.root == EMPTY {
+            Aabb::empty()
+        } else {
+            self.nodes[self.root as usize].bounds()
+        }
+    }
+
+    /// Build statistics (`bytes_per_triangle` is bytes per item here).
+    pub fn stats(&self) -> BvhStats {
+        self.stats
+    }
+
+    /// Closest-hit traversal: `leaf(item, ray)` tests the item, shrinks `ray.t_max` on
+    /// a hit and returns `true` if it hit. Boxes are culled against `ray.t_max`
+    /// (nearest boxes first). Returns `true` if any leaf call returned `true`.
+    pub fn intersect<F: FnMut(u32, &mut Ray) -> bool>(&self, ray: &mut Ray, mut leaf: F) -> bool {
+        let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
+        let mut cull = cull_of(ray.t_max);
+        let mut hit = false;
+        traverse::<true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
+            if leaf(r & !LEAF_BIT, ray) {
+                hit = true;
+                *c = cull_of(ray.t_max);
+            }
+            false
+        });
+        hit
+    }
+
+    /// Any-hit traversal: stops at the first `leaf(item, ray)` returning `true`.
+    pub fn occluded<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, mut leaf: F) -> bool {
+        let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
+        let mut cull = cull_of(ray.t_max);
+        let mut hit = false;
+        traverse::<false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
+            hit = leaf(r & !LEAF_BIT, ray);
+            hit
+        });
+        hit
+    }
+
+    /// Packet closest-hit traversal of the active lanes: `leaf(item, rays, lanes)` is
+    /// called with the lanes whose rays hit the item's box (within their current
+    /// `t_max`) and shrinks `rays.t_max` of the lanes it hits. The origins and
+    /// directions must not be changed by `leaf`.
+    pub fn intersect_packet<F: FnMut(u32, &mut RayPacket, u8)>(
+        &self,
+        rays: &mut RayPacket,
+        mut leaf: F,
+    ) {
+        let active = rays.active as u32;
+        if active == 0 {
+            return;
+        }
+        let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
+        for (group, o) in octant_groups(rays, active) {
+            let pr = PacketRays::new(rays, group, o);
+            traverse_packet::<true, _>(
+                &self.nodes,
+                self.root,
+                &pr,
+                group,
+                &mut cull,
+                |r, lanes, cull| {
+                    leaf(r & !LEAF_BIT, rays, lanes as u8);
+                    let mut m = lanes;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        cull[l] = cull_of(rays.t_max[l]);
+                    }
+                },
+            );
+        }
+    }
+}

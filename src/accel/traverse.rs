@@ -1,0 +1,490 @@
+//! Generic traversal loops over the wide nodes, shared by [`super::TriangleBvh`] and
+//! [`super::Bvh`]: closest-child-first single-ray traversal with entry distances on the
+//! stack (popped entries behind the current hit are culled), and the 8-ray packet
+//! traversal (frustum cull per node, per-lane box tests for the surviving children,
+//! per-lane entry distances on the stack, switch to single rays when few lanes remain;
+//! the "hybrid" scheme of Benthin et al. 2012).
+
+use std::mem::MaybeUninit;
+
+use wide::{f32x4, f32x8};
+
+use super::build::STACK_SIZE;
+use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::{PACKET_LANES, RayPacket};
+
+/// Fixed-capacity traversal stack that costs nothing to create (no zeroing of the
+/// whole array per ray). The capacity is guaranteed by the bounded tree depth
+/// (see `build::STACK_SIZE`).
+pub(crate) struct Stack<T: Copy, const N: usize> {
+    data: [MaybeUninit<T>; N],
+    len: usize,
+}
+
+impl<T: Copy, const N: usize> Stack<T, N> {
+    #[inline(always)]
+    pub fn new() -> Self {
+        Stack {
+            data: [const { MaybeUninit::uninit() }; N],
+            len: 0,
+        }
+    }
+    #[inline(always)]
+    pub fn push(&mut self, v: T) {
+        debug_assert!(self.len < N, "traversal stack overflow");
+        if let Some(slot) = self.data.get_mut(self.len) {
+            *slot = MaybeUninit::new(v);
+            self.len += 1;
+        }
+    }
+    #[inline(always)]
+    pub fn pop(&mut self) -> Option<T> {
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        // SAFETY: every slot below `len` was written by `push` (len only grows there).
+        Some(unsafe { self.data.get_unchecked(self.len).assume_init() })
+    }
+}
+
+/// Hints the cache to load interior node `r` (no-op for leaves / other targets).
+#[inline(always)]
+fn prefetch(nodes: &[Node], r: u32) {
+    #[cfg(target_arch = "x86_64")]
+    if r & LEAF_BIT == 0
+        && let Some(n) = nodes.get(r as usize)
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = n as *const Node as *const i8;
+        // SAFETY: prefetching never faults; `p` points into `nodes`.
+        for line in 0..std::mem::size_of::<Node>() / 64 {
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(64 * line)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = (nodes, r);
+}
+
+/// Lanes at or below which a packet continues as single rays.
+pub(crate) const SWITCH_LANES: u32 = 2;
+
+/// Single-ray traversal from `start`. `leaf(ref, &mut cull)` tests a leaf, may lower
+/// `cull` (the culling distance) and returns `true` to stop the traversal.
+#[inline(always)]
+pub(crate) fn traverse<const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
+    nodes: &[Node],
+    start: u32,
+    nr: &NodeRay,
+    cull: &mut f32,
+    leaf: L,
+) {
+    if start == EMPTY {
+        return;
+    }
+    // one copy of the loop per ray octant (near/far planes known at compile time)
+    match nr.octant {
+        0 => traverse_oct::<0, ORDERED, L>(nodes, start, nr, cull, leaf),
+        1 => traverse_oct::<1, ORDERED, L>(nodes, start, nr, cull, leaf),
+        2 => traverse_oct::<2, ORDERED, L>(nodes, start, nr, cull, leaf),
+        3 => traverse_oct::<3, ORDERED, L>(nodes, start, nr, cull, leaf),
+        4 => traverse_oct::<4, ORDERED, L>(nodes, start, nr, cull, leaf),
+        5 => traverse_oct::<5, ORDERED, L>(nodes, start, nr, cull, leaf),
+        6 => traverse_oct::<6, ORDERED, L>(nodes, start, nr, cull, leaf),
+        _ => traverse_oct::<7, ORDERED, L>(nodes, start, nr, cull, leaf),
+    }
+}
+
+#[inline(always)]
+fn traverse_oct<const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
+    nodes: &[Node],
+    start: u32,
+    nr: &NodeRay,
+    cull: &mut f32,
+    mut leaf: L,
+) {
+    let mut stack: Stack<(u32, f32), STACK_SIZE> = Stack::new();
+    let mut cur = start;
+    loop {
+        // descend
+        loop {
+            if cur & LEAF_BIT != 0 {
+                if leaf(cur, cull) {
+                    return;
+                }
+                break;
+            }
+            let node = &nodes[cur as usize];
+            let (mask, tn) = nr.hit_oct::<OCT>(node, *cull);
+            if mask == 0 {
+                break;
+            }
+            let i0 = mask.trailing_zeros() as usize;
+            let rest = mask & (mask - 1);
+            if rest == 0 {
+                cur = node.child[i0];
+                continue;
+            }
+            let tn = flat(tn);
+            if !ORDERED {
+                let mut m = rest;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    stack.push((node.child[i], tn[i]));
+                }
+                cur = node.child[i0];
+                continue;
+            }
+            if rest & (rest - 1) == 0 {
+                // two hits: push the far one
+                let i1 = rest.trailing_zeros() as usize;
+                let (near, far) = if tn[i0] <= tn[i1] { (i0, i1) } else { (i1, i0) };
+                prefetch(nodes, node.child[far]);
+                stack.push((node.child[far], tn[far]));
+                cur = node.child[near];
+                continue;
+            }
+            let mut c = [(0f32, 0u32); WIDTH];
+            let mut k = 0;
+            let mut m = mask;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                // insertion into ascending order
+                let e = (tn[i], node.child[i]);
+                let mut j = k;
+                while j > 0 && c[j - 1].0 > e.0 {
+                    c[j] = c[j - 1];
+                    j -= 1;
+                }
+                c[j] = e;
+                k += 1;
+            }
+            for e in c[1..k].iter().rev() {
+                prefetch(nodes, e.1);
+                stack.push((e.1, e.0));
+            }
+            cur = c[0].1;
+        }
+        // pop, culling entries behind the current closest hit
+        loop {
+            let Some((r, t)) = stack.pop() else { return };
+            if t <= *cull {
+                cur = r;
+                break;
+            }
+        }
+    }
+}
+
+/// Per-packet constants of one octant group.
+pub(crate) struct PacketRays {
+    pub r8: NodeRay8,
+    /// `Some` when the group is coherent enough for frustum traversal.
+    pub frustum: Option<Frustum>,
+}
+
+impl PacketRays {
+    /// The single-ray form of lane `l` (same values as `NodeRay::new`).
+    #[inline(always)]
+    pub fn single(&self, l: usize) -> NodeRay {
+        let g = |v: &[f32x8; 3], a: usize| v[a].as_array()[l];
+        NodeRay::from_inv(
+            [g(&self.r8.o, 0), g(&self.r8.o, 1), g(&self.r8.o, 2)],
+            [g(&self.r8.inv, 0), g(&self.r8.inv, 1), g(&self.r8.inv, 2)],
+            self.r8.tmin.as_array()[l],
+        )
+    }
+}
+
+/// All-ones lanes for the bits of `m`.
+#[inline(always)]
+pub(crate) fn lane_mask(m: u32) -> f32x8 {
+    f32x8::from(std::array::from_fn::<f32, PACKET_LANES, _>(|l| {
+        f32::from_bits(if m & (1 << l) != 0 { u32::MAX } else { 0 })
+    }))
+}
+
+/// Horizontal minimum (no NaN in the input).
+#[inline(always)]
+fn hmin(v: f32x8) -> f32 {
+    let a = v.to_array();
+    let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_min(f32x4::from([a[4], a[5], a[6], a[7]]));
+    let m = m.to_array();
+    let x = if m[1] < m[0] { m[1] } else { m[0] };
+    let y = if m[3] < m[2] { m[3] } else { m[2] };
+    if y < x { y } else { x }
+}
+
+/// Horizontal maximum (no NaN in the input).
+#[inline(always)]
+fn hmax(v: f32x8) -> f32 {
+    let a = v.to_array();
+    let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_max(f32x4::from([a[4], a[5], a[6], a[7]]));
+    let m = m.to_array();
+    let x = if m[1] > m[0] { m[1] } else { m[0] };
+    let y = if m[3] > m[2] { m[3] } else { m[2] };
+    if y > x { y } else { x }
+}
+
+/// The lanes of a packet grouped by direction octant: yields `(lanes, octant)` with
+/// octant bit `a` set for a negative `dir[a]` (sign bit, so `-0.0` is negative).
+pub(crate) struct OctantGroups {
+    neg: [u32; 3],
+    todo: u32,
+}
+
+/// Groups the `active` lanes of `rays` by octant.
+#[inline(always)]
+pub(crate) fn octant_groups(rays: &RayPacket, active: u32) -> OctantGroups {
+    OctantGroups {
+        neg: rays.dir.map(|d| f32x8::from(d).to_bitmask()),
+        todo: active,
+    }
+}
+
+impl Iterator for OctantGroups {
+    type Item = (u32, u8);
+    #[inline(always)]
+    fn next(&mut self) -> Option<(u32, u8)> {
+        if self.todo == 0 {
+            return None;
+        }
+        let f = self.todo.trailing_zeros();
+        let mut group = self.todo;
+        let mut oct = 0u8;
+        for a in 0..3 {
+            let bit = (self.neg[a] >> f) & 1;
+            oct |= (bit as u8) << a;
+            let same = if bit != 0 { self.neg[a] } else { !self.neg[a] };
+            group &= same;
+        }
+        self.todo &= !group;
+        Some((group, oct))
+    }
+}
+
+/// Smallest `cos^2` of the angle between a lane's direction and the first lane's for
+/// which a group is traced with the frustum (a 4x2 pixel block of a 1080p camera has
+/// `1 - cos^2` around 1e-6).
+const COHERENT_COS2: f32 = 0.996;
+
+impl PacketRays {
+    /// Prepares lanes `lanes` (all of octant `oct`).
+    #[inline(always)]
+    pub fn new(rays: &RayPacket, lanes: u32, oct: u8) -> Self {
+        let mut near = [0; 3];
+        let mut far = [0; 3];
+        for a in 0..3 {
+            let neg = oct & (1 << a) != 0;
+            near[a] = if neg { 3 + a } else { a };
+            far[a] = if neg { a } else { 3 + a };
+        }
+        let one = f32x8::splat(1.0);
+        let dir = rays.dir.map(f32x8::from);
+        let inv = dir.map(|d| one / d);
+        let inv_far = inv.map(|i| i * f32x8::splat(FAR_SCALE));
+        let r8 = NodeRay8 {
+            o: rays.origin.map(f32x8::from),
+            inv,
+            inv_far,
+            near,
+            far,
+            tmin: f32x8::from(rays.t_min),
+        };
+        let mut ok = lanes.count_ones() > SWITCH_LANES;
+        // inactive lanes take the values of the first active one, so that the
+        // reductions below run over full vectors
+        let f = lanes.trailing_zeros() as usize;
+        let act = lane_mask(lanes);
+        let fill = |v: f32x8| act.select(v, f32x8::splat(v.as_array()[f]));
+        let d = dir.map(fill);
+        // coherence: cos^2 of the angle to the first lane, without square roots
+        let d0 = d.map(|v| f32x8::splat(v.as_array()[f]));
+        let dot = d[0] * d0[0] + d[1] * d0[1] + d[2] * d0[2];
+        let ll = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let l0 = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
+        let coherent =
+            (dot * dot).simd_ge(ll * l0 * f32x8::splat(COHERENT_COS2)) & dot.simd_gt(f32x8::ZERO);
+        let o = r8.o.map(fill);
+        let i = inv.map(fill);
+        let mut good = coherent;
+        for a in 0..3 {
+            good = good & o[a].is_finite() & i[a].is_finite() & !i[a].simd_eq(f32x8::ZERO);
+        }
+        let tmin = hmin(fill(r8.tmin));
+        ok &= good.to_bitmask() == 0xff && !tmin.is_nan();
+        let frustum = ok.then(|| {
+            let mut o_near = [f32x4::ZERO; 3];
+            let mut o_far = [f32x4::ZERO; 3];
+            let mut imin = [f32x4::ZERO; 3];
+            let mut imax = [f32x4::ZERO; 3];
+            for a in 0..3 {
+                let (omin, omax) = (hmin(o[a]), hmax(o[a]));
+                let neg = oct & (1 << a) != 0;
+                o_near[a] = f32x4::splat(if neg { omin } else { omax });
+                o_far[a] = f32x4::splat(if neg { omax } else { omin });
+                imin[a] = f32x4::splat(hmin(i[a]));
+                imax[a] = f32x4::splat(hmax(i[a]));
+            }
+            Frustum {
+                near,
+                far,
+                o_near,
+                o_far,
+                imin,
+                imax,
+                tmin: f32x4::splat(tmin),
+            }
+        });
+        PacketRays { r8, frustum }
+    }
+}
+
+/// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back).
+#[inline(always)]
+fn single_lanes<L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
+    nodes: &[Node],
+    start: u32,
+    pr: &PacketRays,
+    lanes: u32,
+    cull: &mut [f32; PACKET_LANES],
+    leaf: &mut L,
+) {
+    let mut m = lanes;
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let mut c = cull[l];
+        let nr = pr.single(l);
+        traverse::<true, _>(nodes, start, &nr, &mut c, |r, c| {
+            let saved = cull[l];
+            cull[l] = *c;
+            leaf(r, 1 << l, cull);
+            *c = cull[l];
+            cull[l] = saved;
+            *c == f32::NEG_INFINITY
+        });
+        cull[l] = c;
+    }
+}
+
+/// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
+/// distance; a lane is finished when it becomes `-inf`. `leaf(ref, lanes, cull)`
+/// tests a leaf for the given lanes (those whose ray hits the leaf's box) and lowers
+/// their `cull`.
+///
+/// Coherent groups: interior nodes are culled and ordered with the group's frustum
+/// only (one test per node for all lanes); a leaf child gets a per-lane 8-wide box test to
+/// find its lanes. Entries are popped unless their frustum distance exceeds every
+/// live lane's `cull`. When at most `SWITCH_LANES` lanes are live the rest of the
+/// traversal continues per lane. Incoherent groups are traced per lane.
+#[inline(always)]
+pub(crate) fn traverse_packet<
+    const LANE_TEST: bool,
+    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
+>(
+    nodes: &[Node],
+    root: u32,
+    pr: &PacketRays,
+    lanes: u32,
+    cull: &mut [f32; PACKET_LANES],
+    mut leaf: L,
+) {
+    if root == EMPTY {
+        return;
+    }
+    let Some(fr) = &pr.frustum else {
+        single_lanes(nodes, root, pr, lanes, cull, &mut leaf);
+        return;
+    };
+    let mut alive = lanes;
+    // culling distances of the live lanes (dead ones -inf) and their maximum
+    let masked = |cull: &[f32; PACKET_LANES], alive: u32| {
+        let c = lane_mask(alive).select(f32x8::from(*cull), f32x8::splat(f32::NEG_INFINITY));
+        (c, hmax(c))
+    };
+    let (mut cull8, mut cmax) = masked(cull, alive);
+    let mut stack: Stack<(u32, f32, u32), STACK_SIZE> = Stack::new();
+    let mut cur = root;
+    let mut cur_lanes = lanes;
+    loop {
+        // descend
+        loop {
+            if cur & LEAF_BIT != 0 {
+                leaf(cur, cur_lanes & alive, cull);
+                let mut m = cur_lanes & alive;
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if cull[l] == f32::NEG_INFINITY {
+                        alive &= !(1 << l);
+                    }
+                }
+                (cull8, cmax) = masked(cull, alive);
+                if alive.count_ones() <= SWITCH_LANES {
+                    // finish the remaining lanes one by one from the pending entries
+                    while let Some((r, t, lm)) = stack.pop() {
+                        let lm = lm & alive;
+                        if lm != 0 && t <= cmax {
+                            single_lanes(nodes, r, pr, lm, cull, &mut leaf);
+                        }
+                    }
+                    return;
+                }
+                break;
+            }
+            let node = &nodes[cur as usize];
+            let (fm, tn) = fr.hit(node, cmax);
+            if fm == 0 {
+                break;
+            }
+            let tn = flat(tn);
+            let mut c = [(0f32, 0u32, 0u32); WIDTH];
+            let mut k = 0;
+            let mut m = fm;
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let child = node.child[i];
+                let lm = if LANE_TEST && child & LEAF_BIT != 0 {
+                    let lm = pr.r8.hit1(node, i, cull8).0 & alive;
+                    if lm == 0 {
+                        continue;
+                    }
+                    lm
+                } else {
+                    alive
+                };
+                let e = (tn[i], child, lm);
+                let mut j = k;
+                while j > 0 && c[j - 1].0 > e.0 {
+                    c[j] = c[j - 1];
+                    j -= 1;
+                }
+                c[j] = e;
+                k += 1;
+            }
+            if k == 0 {
+                break;
+            }
+            for e in c[1..k].iter().rev() {
+                stack.push((e.1, e.0, e.2));
+            }
+            cur = c[0].1;
+            cur_lanes = c[0].2;
+        }
+        // pop
+        loop {
+            let Some((r, t, lm)) = stack.pop() else {
+                return;
+            };
+            if t <= cmax && lm & alive != 0 {
+                cur = r;
+                cur_lanes = lm;
+                break;
+            }
+        }
+    }
+}

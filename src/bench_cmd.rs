@@ -1,0 +1,202 @@
+//! `feny bench`: ray throughput on a mesh or a scene's triangles, in the Embree harness's terms.
+
+use std::path::{Path, PathBuf};
+
+use glam::{DVec3, Vec3};
+
+use feny::error::{Error, Result};
+use feny::scene;
+use feny::throughput::{self, BenchCamera, BenchOptions};
+
+/// Arguments of `feny bench`.
+#[derive(clap::Args)]
+pub struct BenchArgs {
+    /// An OBJ mesh (`.obj` or `.obj.gz`) or a scene (`.ron`: its meshes and triangles, placed by
+    /// their transforms, seen from its camera).
+    pub input: PathBuf,
+    /// Image width: one ray per pixel centre.
+    #[arg(long, default_value_t = 1920)]
+    pub width: u32,
+    /// Image height.
+    #[arg(long, default_value_t = 1080)]
+    pub height: u32,
+    /// Eye position `x,y,z` (default: the scene's camera, or framing the mesh from +z).
+    #[arg(long, value_parser = parse_vec3)]
+    pub eye: Option<DVec3>,
+    /// Point looked at `x,y,z` (default: the scene's target, or the mesh's centre).
+    #[arg(long, value_parser = parse_vec3)]
+    pub target: Option<DVec3>,
+    /// Up vector `x,y,z` (default `0,1,0`).
+    #[arg(long, value_parser = parse_vec3)]
+    pub up: Option<DVec3>,
+    /// Full vertical field of view in degrees (default: the scene's, or 30).
+    #[arg(long)]
+    pub vfov: Option<f64>,
+    /// Timed passes per mode after a warm-up pass; the best is reported.
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// BVH builds; the fastest is reported.
+    #[arg(long, default_value_t = 3)]
+    pub build_repeat: usize,
+    /// Threads (default: all cores).
+    #[arg(long, default_value_t = 0)]
+    pub threads: usize,
+    /// Comma-separated modes: single, packet8, occluded1, occluded8.
+    #[arg(long, default_value = "single,packet8,occluded1,occluded8")]
+    pub modes: String,
+}
+
+fn parse_vec3(s: &str) -> std::result::Result<DVec3, String> {
+    let parts: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<std::result::Result<_, _>>()
+        .map_err(|_| format!("`{s}` is not three numbers like `0,1,2`"))?;
+    match parts[..] {
+        [x, y, z] if x.is_finite() && y.is_finite() && z.is_finite() => Ok(DVec3::new(x, y, z)),
+        _ => Err(format!("`{s}` is not three finite numbers like `0,1,2`")),
+    }
+}
+
+/// Runs the benchmark and prints its machine-readable lines and table.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let is_scene = args.input.extension().is_some_and(|e| e == "ron");
+    let (triangles, scene_camera) = if is_scene {
+        scene_triangles(&args.input)?
+    } else {
+        (scene::mesh::load_obj(&args.input)?.triangles, None)
+    };
+    if triangles.is_empty() {
+        return Err(Error::File {
+            path: args.input.clone(),
+            message: "there are no triangles to trace".into(),
+        });
+    }
+    let modes: Vec<String> = args
+        .modes
+        .split(',')
+        .map(|m| m.trim().to_string())
+        .collect();
+    if let Some(bad) = modes
+        .iter()
+        .find(|m| !["single", "packet8", "occluded1", "occluded8"].contains(&m.as_str()))
+    {
+        return Err(Error::Usage(format!(
+            "unknown mode `{bad}`: use single, packet8, occluded1, occluded8"
+        )));
+    }
+    scene::check_resolution(args.width, args.height).map_err(Error::Usage)?;
+    let camera = bench_camera(args, &triangles, scene_camera);
+    if (
+        camera.target[0] - camera.eye[0],
+        camera.target[1] - camera.eye[1],
+        camera.target[2] - camera.eye[2],
+    ) == (0.0, 0.0, 0.0)
+    {
+        return Err(Error::Usage("--eye and --target are the same point".into()));
+    }
+    let options = BenchOptions {
+        repeat: args.repeat.max(1),
+        threads: args.threads,
+        build_repeat: args.build_repeat.max(1),
+        modes,
+        ..BenchOptions::default()
+    };
+    let report = throughput::run(&triangles, &camera, &options);
+    println!(
+        "mesh file={} triangles={}",
+        args.input.display(),
+        triangles.len()
+    );
+    print!("{}", report.machine_lines());
+    println!();
+    print!("{}", report.table());
+    Ok(())
+}
+
+/// The eye/target/up/vfov to use: command line, else the scene's camera, else a view of the
+/// mesh's bounding box from +z that fits it in the frame.
+fn bench_camera(
+    args: &BenchArgs,
+    triangles: &[[Vec3; 3]],
+    scene_camera: Option<CameraTuple>,
+) -> BenchCamera {
+    let (eye, target, up, vfov) = scene_camera.unwrap_or_else(|| {
+        let (mut lo, mut hi) = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+        for t in triangles {
+            for p in t {
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+            }
+        }
+        let centre = ((lo + hi) * 0.5).as_dvec3();
+        let radius = f64::from((hi - lo).length() * 0.5).max(1e-6);
+        let vfov = args.vfov.unwrap_or(30.0);
+        let distance = radius / (vfov.to_radians() * 0.5).sin();
+        (
+            centre + DVec3::new(0.0, 0.0, distance),
+            centre,
+            DVec3::Y,
+            vfov,
+        )
+    });
+    let eye = args.eye.unwrap_or(eye);
+    let target = args.target.unwrap_or(target);
+    let up = args.up.unwrap_or(up);
+    BenchCamera {
+        width: args.width,
+        height: args.height,
+        eye: eye.to_array(),
+        target: target.to_array(),
+        up: up.to_array(),
+        vfov_deg: args.vfov.unwrap_or(vfov),
+    }
+}
+
+/// A camera as (eye, target, up, vfov in degrees).
+type CameraTuple = (DVec3, DVec3, DVec3, f64);
+
+/// World-space triangles of a scene's meshes and `Triangle` shapes, and its camera. Analytic
+/// shapes (spheres, planes, boxes) are not triangles and are left out of the benchmark.
+fn scene_triangles(path: &Path) -> Result<(Vec<[Vec3; 3]>, Option<CameraTuple>)> {
+    let scene = scene::load(path)?;
+    let mut triangles = Vec::new();
+    let mut shapes: Vec<_> = scene
+        .world
+        .query::<(
+            &scene::EntityIndex,
+            &scene::Shape,
+            Option<&scene::Transform>,
+            Option<&scene::MeshId>,
+        )>()
+        .iter()
+        .map(|(i, s, t, m)| (i.0, s.clone(), t.copied(), m.copied()))
+        .collect();
+    shapes.sort_by_key(|s| s.0);
+    for (_, shape, transform, mesh) in shapes {
+        let m = transform.map_or(glam::Affine3A::IDENTITY, |t| t.matrix());
+        let place = |t: &[Vec3; 3]| t.map(|p| m.transform_point3(p));
+        match (shape, mesh) {
+            (scene::Shape::Triangle(t), _) => triangles.push(place(&[t.a, t.b, t.c])),
+            (scene::Shape::Mesh(_), Some(id)) => {
+                triangles.extend(scene.meshes[id.0 as usize].triangles.iter().map(place));
+            }
+            _ => {}
+        }
+    }
+    let camera = scene
+        .world
+        .query::<(&scene::Camera, Option<&scene::Transform>)>()
+        .iter()
+        .next()
+        .map(|(c, t)| {
+            let m = t.map_or(glam::Affine3A::IDENTITY, |t| t.matrix());
+            (
+                m.transform_point3(c.eye).as_dvec3(),
+                m.transform_point3(c.target).as_dvec3(),
+                m.transform_vector3(c.up).as_dvec3(),
+                f64::from(c.fov),
+            )
+        });
+    Ok((triangles, camera))
+}

@@ -1,0 +1,626 @@
+//! The throughput benchmark behind `feny bench`: BVH build time and memory, then
+//! primary-ray throughput for single rays, 8-ray packets (4x2 pixels) and occlusion,
+//! on exactly the rays of the Embree anchor harness (`shared/anchors/embree/README.md`,
+//! "Ray specification"): computed in f64 in the written order, rounded once to f32.
+//!
+//! Tracing runs on a rayon pool of `threads` threads over 16x16 tiles; one untimed
+//! warm-up pass, then `repeat` timed passes, the best reported. Ray generation is not
+//! timed. `tsum` is summed in f64 in pixel order, so it does not depend on threads.
+
+use std::fmt::Write as _;
+use std::time::Instant;
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::accel::{BvhStats, HitPacket, PACKET_LANES, Ray, RayPacket, TriangleBvh};
+
+/// A pinhole camera as in `shared/spec/camera-and-bench-rays.md`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchCamera {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Eye position.
+    pub eye: [f64; 3],
+    /// Point looked at.
+    pub target: [f64; 3],
+    /// Up vector.
+    pub up: [f64; 3],
+    /// Full vertical field of view in degrees.
+    pub vfov_deg: f64,
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+fn normalize(v: [f64; 3]) -> [f64; 3] {
+    let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    [v[0] / l, v[1] / l, v[2] / l]
+}
+
+impl BenchCamera {
+    /// The ray directions in pixel order `p = y * width + x` (row 0 = top), computed in
+    /// f64 exactly as the Embree harness does and rounded once to f32.
+    pub fn directions(&self) -> Vec<Vec3> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let th = (self.vfov_deg * std::f64::consts::PI / 180.0 / 2.0).tan();
+        let aspect = w / h;
+        let f = normalize(sub(self.target, self.eye));
+        let r = normalize(cross(f, self.up));
+        let u = cross(r, f);
+        let mut out = Vec::with_capacity((self.width * self.height) as usize);
+        for y in 0..self.height {
+            let ny = (1.0 - 2.0 * (y as f64 + 0.5) / h) * th;
+            for x in 0..self.width {
+                let nx = (2.0 * (x as f64 + 0.5) / w - 1.0) * th * aspect;
+                let d = normalize([
+                    (f[0] + nx * r[0]) + ny * u[0],
+                    (f[1] + nx * r[1]) + ny * u[1],
+                    (f[2] + nx * r[2]) + ny * u[2],
+                ]);
+                out.push(Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32));
+            }
+        }
+        out
+    }
+
+    /// The eye rounded to f32 (the origin of every ray).
+    pub fn origin(&self) -> Vec3 {
+        Vec3::new(self.eye[0] as f32, self.eye[1] as f32, self.eye[2] as f32)
+    }
+}
+
+/// Benchmark settings.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchOptions {
+    /// Timed passes per mode (after one warm-up pass); the best is reported.
+    pub repeat: usize,
+    /// Threads for building and tracing (0 = rayon's default).
+    pub threads: usize,
+    /// Fresh builds; the fastest is reported.
+    pub build_repeat: usize,
+    /// Square tile size in pixels.
+    pub tile: u32,
+    /// Modes to trace, from `single`, `packet8`, `occluded1`, `occluded8`.
+    pub modes: Vec<String>,
+    /// Store the precomputed directions tile by tile, in the order they are traced
+    /// (`true`, the default), or in pixel order as the Embree harness does (`false`).
+    /// Only the memory layout of the untimed ray generation differs.
+    pub tile_major_rays: bool,
+}
+
+impl Default for BenchOptions {
+    fn default() -> Self {
+        BenchOptions {
+            repeat: 5,
+            threads: 0,
+            build_repeat: 3,
+            tile: 16,
+            modes: ["single", "packet8", "occluded1", "occluded8"]
+                .map(String::from)
+                .to_vec(),
+            tile_major_rays: true,
+        }
+    }
+}
+
+/// Figures of one traced mode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModeReport {
+    /// Mode name.
+    pub name: String,
+    /// Rays per second of the best pass, in millions.
+    pub mrays_per_s: f64,
+    /// Best pass, ms.
+    pub ms: f64,
+    /// Median pass, ms.
+    pub ms_median: f64,
+    /// Rays that hit (occluded rays for the `occluded*` modes).
+    pub hits: u64,
+    /// Sum of hit distances in pixel order (f64); 0 for occlusion modes.
+    pub tsum: f64,
+    /// Pixels whose result differs from the first closest-hit mode (`t` bits and
+    /// triangle for closest-hit modes, hit/miss for occlusion modes).
+    pub diff_vs_first: u64,
+    /// CPU cores used by other processes during the best pass, when measurable.
+    pub others_cores: Option<f64>,
+    /// Least CPU time (all our threads) of the timed passes, ms, when measurable.
+    pub cpu_ms: Option<f64>,
+}
+
+/// Everything a benchmark run measured.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BenchReport {
+    /// Triangles given to the build.
+    pub triangles: usize,
+    /// Camera used.
+    pub camera: BenchCamera,
+    /// Threads used.
+    pub threads: usize,
+    /// Timed passes per mode.
+    pub repeat: usize,
+    /// Whether the directions were stored tile-major (see [`BenchOptions`]).
+    pub tile_major_rays: bool,
+    /// Fastest build, ms.
+    pub build_ms: f64,
+    /// Median build, ms.
+    pub build_ms_median: f64,
+    /// Statistics of the traced BVH.
+    pub stats: BvhStats,
+    /// Ray generation time (not part of any traced figure), ms.
+    pub raygen_ms: f64,
+    /// One entry per traced mode.
+    pub modes: Vec<ModeReport>,
+}
+
+impl BenchReport {
+    /// One `key=value` line per figure, in the style of the Embree harness.
+    pub fn machine_lines(&self) -> String {
+        let mut s = String::new();
+        let c = &self.camera;
+        let _ = writeln!(
+            s,
+            "camera width={} height={} eye={},{},{} target={},{},{} up={},{},{} vfov={}",
+            c.width,
+            c.height,
+            c.eye[0],
+            c.eye[1],
+            c.eye[2],
+            c.target[0],
+            c.target[1],
+            c.target[2],
+            c.up[0],
+            c.up[1],
+            c.up[2],
+            c.vfov_deg
+        );
+        let _ = writeln!(
+            s,
+            "config tracer=feny threads={} repeat={} triangles={} tile_major_rays={}",
+            self.threads, self.repeat, self.triangles, self.tile_major_rays
+        );
+        let st = &self.stats;
+        let _ = writeln!(
+            s,
+            "build ms={:.3} ms_median={:.3} Mtris/s={:.3} bytes={} bytes/tri={:.2} nodes={} leaves={} fill={:.3} depth={} sah={:.3}",
+            self.build_ms,
+            self.build_ms_median,
+            self.triangles as f64 / self.build_ms.max(1e-9) / 1e3,
+            st.bytes,
+            st.bytes_per_triangle,
+            st.nodes,
+            st.leaves,
+            st.leaf_fill,
+            st.max_depth,
+            st.sah_cost
+        );
+        let _ = writeln!(
+            s,
+            "raygen ms={:.3} rays={}",
+            self.raygen_ms,
+            c.width as u64 * c.height as u64
+        );
+        for m in &self.modes {
+            let _ = writeln!(
+                s,
+                "{} Mrays/s={:.3} ms={:.3} ms_median={:.3} cpu_ms={} Mrays/cpu-s={} hits={} tsum={:.6} diff_vs_first={} others_cores={}",
+                m.name,
+                m.mrays_per_s,
+                m.ms,
+                m.ms_median,
+                m.cpu_ms.map_or("na".to_string(), |c| format!("{c:.3}")),
+                m.cpu_ms.map_or("na".to_string(), |ms| format!(
+                    "{:.3}",
+                    c.width as f64 * c.height as f64 / (ms * 1e-3) / 1e6
+                )),
+                m.hits,
+                m.tsum,
+                m.diff_vs_first,
+                m.others_cores
+                    .map_or("na".to_string(), |o| format!("{o:.2}"))
+            );
+        }
+        s
+    }
+
+    /// A readable table, including the BVH statistics.
+    pub fn table(&self) -> String {
+        let mut s = String::new();
+        let st = &self.stats;
+        let _ = writeln!(
+            s,
+            "{} triangles, {}x{}, {} threads, best of {} passes",
+            self.triangles, self.camera.width, self.camera.height, self.threads, self.repeat
+        );
+        let _ = writeln!(
+            s,
+            "build  {:>9.2} ms (median {:.2})  {:.2} Mtris/s",
+            self.build_ms,
+            self.build_ms_median,
+            self.triangles as f64 / self.build_ms.max(1e-9) / 1e3
+        );
+        let _ = writeln!(
+            s,
+            "bvh    {} nodes, {} leaves (fill {:.2}), depth {}, SAH {:.2}, {} bytes = {:.1} B/tri",
+            st.nodes,
+            st.leaves,
+            st.leaf_fill,
+            st.max_depth,
+            st.sah_cost,
+            st.bytes,
+            st.bytes_per_triangle
+        );
+        let _ = writeln!(
+            s,
+            "{:<10} {:>9} {:>9} {:>10} {:>9} {:>20} {:>6} {:>7}",
+            "mode", "Mrays/s", "ms", "ms_median", "hits", "tsum", "diff", "others"
+        );
+        for m in &self.modes {
+            let _ = writeln!(
+                s,
+                "{:<10} {:>9.2} {:>9.2} {:>10.2} {:>9} {:>20.6} {:>6} {:>7}",
+                m.name,
+                m.mrays_per_s,
+                m.ms,
+                m.ms_median,
+                m.hits,
+                m.tsum,
+                m.diff_vs_first,
+                m.others_cores
+                    .map_or("na".to_string(), |o| format!("{o:.2}"))
+            );
+        }
+        s
+    }
+}
+
+/// CPU time counters (Linux `/proc`): (machine busy seconds, own process seconds).
+fn cpu_counters() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let line = stat.lines().next()?;
+    let v: Vec<f64> = line
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    if v.len() < 8 {
+        return None;
+    }
+    // user nice system idle iowait irq softirq steal
+    let busy = v[0] + v[1] + v[2] + v[5] + v[6] + v[7];
+    // own CPU time in ns, summed over our threads (`/proc/self/task/*/schedstat`)
+    let mut own_ns = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+        if let Ok(st) = std::fs::read_to_string(task.path().join("schedstat")) {
+            own_ns += st
+                .split_whitespace()
+                .next()
+                .and_then(|x| x.parse::<u64>().ok())
+                .unwrap_or(0);
+        }
+    }
+    // USER_HZ is 100 on Linux
+    Some((busy / 100.0, own_ns as f64 * 1e-9))
+}
+
+/// Per-pixel result of a pass: `t` (+inf = miss) and triangle (`u32::MAX` = miss),
+/// stored tile-major.
+struct Frame {
+    t: Vec<f32>,
+    prim: Vec<u32>,
+}
+
+struct Tiles {
+    width: u32,
+    height: u32,
+    tile: u32,
+    tiles_x: u32,
+    count: usize,
+}
+
+impl Tiles {
+    fn new(width: u32, height: u32, tile: u32) -> Self {
+        let tiles_x = width.div_ceil(tile);
+        let tiles_y = height.div_ceil(tile);
+        Tiles {
+            width,
+            height,
+            tile,
+            tiles_x,
+            count: (tiles_x * tiles_y) as usize,
+        }
+    }
+    /// Pixel rectangle of tile `i`: (x0, y0, x1, y1).
+    fn rect(&self, i: usize) -> (u32, u32, u32, u32) {
+        let tx = i as u32 % self.tiles_x;
+        let ty = i as u32 / self.tiles_x;
+        let x0 = tx * self.tile;
+        let y0 = ty * self.tile;
+        (
+            x0,
+            y0,
+            (x0 + self.tile).min(self.width),
+            (y0 + self.tile).min(self.height),
+        )
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Mode {
+    Single,
+    Packet8,
+    Occluded1,
+    Occluded8,
+}
+
+/// `dirs` is tile-major when `tiled` (index `tile * tile_size^2 + local`), else in
+/// pixel order.
+fn trace_pass(
+    bvh: &TriangleBvh,
+    org: Vec3,
+    dirs: &[Vec3],
+    tiled: bool,
+    tiles: &Tiles,
+    mode: Mode,
+    frame: &mut Frame,
+) {
+    let ts = (tiles.tile * tiles.tile) as usize;
+    let w = tiles.width;
+    frame
+        .t
+        .par_chunks_mut(ts)
+        .zip(frame.prim.par_chunks_mut(ts))
+        .enumerate()
+        .with_max_len(1)
+        .for_each(|(i, (tt, tp))| {
+            let (x0, y0, x1, y1) = tiles.rect(i);
+            let local = |x: u32, y: u32| ((y - y0) * tiles.tile + (x - x0)) as usize;
+            let dir = |x: u32, y: u32| {
+                if tiled {
+                    dirs[i * ts + local(x, y)]
+                } else {
+                    dirs[(y * w + x) as usize]
+                }
+            };
+            match mode {
+                Mode::Single | Mode::Occluded1 => {
+                    for y in y0..y1 {
+                        for x in x0..x1 {
+                            let ray = Ray::new(org, dir(x, y));
+                            let k = local(x, y);
+                            if mode == Mode::Single {
+                                match bvh.intersect(&ray) {
+                                    Some(h) => {
+                                        tt[k] = h.t;
+                                        tp[k] = h.prim;
+                                    }
+                                    None => {
+                                        tt[k] = f32::INFINITY;
+                                        tp[k] = u32::MAX;
+                                    }
+                                }
+                            } else {
+                                tp[k] = if bvh.occluded(&ray) { 0 } else { u32::MAX };
+                            }
+                        }
+                    }
+                }
+                Mode::Packet8 | Mode::Occluded8 => {
+                    let mut y = y0;
+                    while y < y1 {
+                        let mut x = x0;
+                        while x < x1 {
+                            let mut rp = RayPacket::default();
+                            for l in 0..PACKET_LANES {
+                                let (px, py) = (x + l as u32 % 4, y + l as u32 / 4);
+                                if px < x1 && py < y1 {
+                                    rp.set(l, &Ray::new(org, dir(px, py)));
+                                }
+                            }
+                            if mode == Mode::Packet8 {
+                                let mut hp = HitPacket::default();
+                                bvh.intersect_packet(&rp, &mut hp);
+                                for l in 0..PACKET_LANES {
+                                    if rp.active & (1 << l) != 0 {
+                                        let k = local(x + l as u32 % 4, y + l as u32 / 4);
+                                        tt[k] = hp.t[l];
+                                        tp[k] = hp.prim[l];
+                                    }
+                                }
+                            } else {
+                                let occ = bvh.occluded_packet(&rp);
+                                for l in 0..PACKET_LANES {
+                                    if rp.active & (1 << l) != 0 {
+                                        let k = local(x + l as u32 % 4, y + l as u32 / 4);
+                                        tp[k] = if occ & (1 << l) != 0 { 0 } else { u32::MAX };
+                                    }
+                                }
+                            }
+                            x += 4;
+                        }
+                        y += 2;
+                    }
+                }
+            }
+        });
+}
+
+/// Builds the BVH over `triangles` and traces the camera's rays in every mode of
+/// `options`, on a rayon pool of `options.threads` threads (on the global pool if that
+/// pool cannot be created).
+pub fn run(triangles: &[[Vec3; 3]], camera: &BenchCamera, options: &BenchOptions) -> BenchReport {
+    let mut pb = rayon::ThreadPoolBuilder::new();
+    if options.threads > 0 {
+        pb = pb.num_threads(options.threads);
+    }
+    match pb.build() {
+        Ok(pool) => {
+            let threads = pool.current_num_threads();
+            pool.install(|| run_in_pool(triangles, camera, options, threads))
+        }
+        Err(_) => run_in_pool(triangles, camera, options, rayon::current_num_threads()),
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { 0.0 } else { v[v.len() / 2] }
+}
+
+fn run_in_pool(
+    triangles: &[[Vec3; 3]],
+    camera: &BenchCamera,
+    options: &BenchOptions,
+    threads: usize,
+) -> BenchReport {
+    let mut builds = Vec::new();
+    let mut bvh = TriangleBvh::build(&[]);
+    for _ in 0..options.build_repeat.max(1) {
+        let t0 = Instant::now();
+        bvh = TriangleBvh::build(triangles);
+        builds.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let build_ms = builds.iter().cloned().fold(f64::INFINITY, f64::min);
+    let build_ms_median = median(&mut builds);
+
+    let tile = options.tile.max(2) & !1;
+    let tiles = Tiles::new(camera.width, camera.height, tile);
+    let ts = (tile * tile) as usize;
+
+    let t0 = Instant::now();
+    let mut dirs = camera.directions();
+    let org = camera.origin();
+    if options.tile_major_rays {
+        let mut t = vec![Vec3::ZERO; tiles.count * ts];
+        for i in 0..tiles.count {
+            let (x0, y0, x1, y1) = tiles.rect(i);
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    t[i * ts + ((y - y0) * tile + (x - x0)) as usize] =
+                        dirs[(y * camera.width + x) as usize];
+                }
+            }
+        }
+        dirs = t;
+    }
+    let raygen_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let n_pixels = camera.width as usize * camera.height as usize;
+    let mut first: Option<Frame> = None;
+    let mut modes = Vec::new();
+    for name in &options.modes {
+        let mode = match name.as_str() {
+            "single" => Mode::Single,
+            "packet8" => Mode::Packet8,
+            "occluded1" => Mode::Occluded1,
+            "occluded8" => Mode::Occluded8,
+            _ => continue,
+        };
+        let mut frame = Frame {
+            t: vec![f32::INFINITY; tiles.count * ts],
+            prim: vec![u32::MAX; tiles.count * ts],
+        };
+        trace_pass(
+            &bvh,
+            org,
+            &dirs,
+            options.tile_major_rays,
+            &tiles,
+            mode,
+            &mut frame,
+        ); // warm-up
+        let mut times = Vec::new();
+        let mut best = (f64::INFINITY, None);
+        let mut cpu_ms: Option<f64> = None;
+        for _ in 0..options.repeat.max(1) {
+            let c0 = cpu_counters();
+            let t0 = Instant::now();
+            trace_pass(
+                &bvh,
+                org,
+                &dirs,
+                options.tile_major_rays,
+                &tiles,
+                mode,
+                &mut frame,
+            );
+            let dt = t0.elapsed().as_secs_f64();
+            let c1 = cpu_counters();
+            let others = match (c0, c1) {
+                (Some((b0, o0)), Some((b1, o1))) => {
+                    let own = (o1 - o0) * 1e3;
+                    cpu_ms = Some(cpu_ms.map_or(own, |c| c.min(own)));
+                    Some((((b1 - b0) - (o1 - o0)) / dt).max(0.0))
+                }
+                _ => None,
+            };
+            if dt < best.0 {
+                best = (dt, others);
+            }
+            times.push(dt * 1e3);
+        }
+        // checksums in pixel order
+        let closest = matches!(mode, Mode::Single | Mode::Packet8);
+        let mut hits = 0u64;
+        let mut tsum = 0f64;
+        let mut diff = 0u64;
+        for y in 0..camera.height {
+            for x in 0..camera.width {
+                let ti = ((y / tile) * tiles.tiles_x + x / tile) as usize;
+                let k = ti * ts + ((y % tile) * tile + x % tile) as usize;
+                let hit = frame.prim[k] != u32::MAX;
+                if hit {
+                    hits += 1;
+                    if closest {
+                        tsum += frame.t[k] as f64;
+                    }
+                }
+                if let Some(f) = &first {
+                    let same = if closest {
+                        f.prim[k] == frame.prim[k] && f.t[k].to_bits() == frame.t[k].to_bits()
+                    } else {
+                        (f.prim[k] != u32::MAX) == hit
+                    };
+                    if !same {
+                        diff += 1;
+                    }
+                }
+            }
+        }
+        let ms_median = median(&mut times);
+        modes.push(ModeReport {
+            name: name.clone(),
+            mrays_per_s: n_pixels as f64 / best.0 / 1e6,
+            ms: best.0 * 1e3,
+            ms_median,
+            hits,
+            tsum,
+            diff_vs_first: diff,
+            others_cores: best.1,
+            cpu_ms,
+        });
+        if first.is_none() && closest {
+            first = Some(frame);
+        }
+    }
+    BenchReport {
+        triangles: triangles.len(),
+        camera: camera.clone(),
+        threads,
+        repeat: options.repeat.max(1),
+        tile_major_rays: options.tile_major_rays,
+        build_ms,
+        build_ms_median,
+        stats: bvh.stats(),
+        raygen_ms,
+        modes,
+    }
+}
