@@ -163,6 +163,8 @@ fn render_command(args: &RenderArgs) -> Result<()> {
         ));
     }
     feny::anim::animate_scene(&mut scene, time);
+    feny::anim::check_camera(&scene.world)
+        .map_err(|m| Error::Usage(format!("at --time {time}: {m}")))?;
     let settings = settings_with_overrides(&scene, args)?;
     film::atomic::check_writable(&args.output)?;
     if let Some(prefix) = &args.terms {
@@ -278,6 +280,7 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     );
     let terms = args.terms.clone();
     let aov = args.aov.clone();
+    let aov_compression = args.aov_compression;
     let encoding = settings.encoding;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
         // Terms and AOVs first, the main image last: its existence marks the frame complete.
@@ -285,7 +288,8 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
             write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
         }
         if let Some(aov) = &aov {
-            film::exr::write_aov(&frames::frame_path(aov, frame), film, encoding)?;
+            let path = frames::frame_path(aov, frame);
+            film::exr::write_aov_with(&path, film, encoding, aov_compression)?;
         }
         film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
     };
