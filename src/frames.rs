@@ -363,14 +363,22 @@ pub fn render_sequence(
             Ok(times)
         });
         let mut rendered = Vec::with_capacity(todo.len());
+        let mut failed = None;
         for (done, &frame) in todo.iter().enumerate() {
             let mut timing = FrameTiming {
                 frame,
                 ..FrameTiming::default()
             };
             let t = Instant::now();
-            anim::animate_scene(scene, anim::frame_time(frame, settings.fps));
+            let time = anim::frame_time(frame, settings.fps);
+            anim::animate_scene(scene, time);
             timing.animate = t.elapsed();
+            if let Err(message) = anim::check_camera(&scene.world) {
+                failed = Some(Error::Usage(format!(
+                    "frame {frame} ({time} s): {message}; change the camera's keys"
+                )));
+                break;
+            }
 
             let t = Instant::now();
             let flat = FlatScene::extract(scene, &meshes, settings);
@@ -389,7 +397,10 @@ pub fn render_sequence(
         let written = writer
             .join()
             .unwrap_or_else(|_| Err(Error::Usage("the frame writer thread panicked".into())));
-        (rendered, written)
+        match failed {
+            Some(e) => (rendered, Err(e)),
+            None => (rendered, written),
+        }
     });
     let written = written?;
     report.frames = rendered

@@ -732,6 +732,52 @@ fn the_preview_is_an_animated_png_of_the_whole_range() {
 }
 
 #[test]
+fn a_camera_animated_onto_its_target_is_an_error_naming_the_frame() {
+    let dir = TempDir::new("camera");
+    // The eye reaches the target (0, 0.5, 0) at 1 s = frame 24.
+    let scene = dir.write(
+        "a.ron",
+        &ANIMATED.replace(
+            "eye: Linear([(0, (-1, 1, 6)), (1, (1, 1, 6))])",
+            "eye: Linear([(0, (0, 0.5, 24)), (1, (0, 0.5, 0))])",
+        ),
+    );
+    let out = dir.path("f_##.png");
+    let run = feny(&[
+        "render",
+        &scene.to_string_lossy(),
+        "--frames",
+        "22..=26",
+        "-q",
+        "-o",
+        &out.to_string_lossy(),
+    ]);
+    assert!(!run.status.success());
+    assert!(
+        run.stderr
+            .contains("frame 24 (1 s): the animated camera's eye and target coincide"),
+        "{}",
+        run.stderr
+    );
+    assert!(dir.path("f_23.png").is_file() && !dir.path("f_24.png").exists());
+    let run = feny(&[
+        "render",
+        &scene.to_string_lossy(),
+        "--time",
+        "1",
+        "-o",
+        &dir.path("still.png").to_string_lossy(),
+    ]);
+    assert!(!run.status.success());
+    assert!(
+        run.stderr
+            .contains("at --time 1: the animated camera's eye"),
+        "{}",
+        run.stderr
+    );
+}
+
+#[test]
 fn resume_skips_existing_frames_without_touching_them() {
     let dir = TempDir::new("skip");
     let first = sequence(&dir, "out", "0..=5", &[]);

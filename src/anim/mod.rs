@@ -284,6 +284,27 @@ fn animate_light(tracks: &LightTracks, light: &mut Light, time: f32) {
     }
 }
 
+/// Whether the world's camera, after animation, still defines a view: its eye and target
+/// differ and `up` is not along the view direction. `Err` says what is wrong.
+pub fn check_camera(world: &hecs::World) -> Result<(), String> {
+    for camera in world.query::<&Camera>().iter() {
+        let view = camera.target - camera.eye;
+        if view.length_squared() == 0.0 || !view.is_finite() {
+            return Err(format!(
+                "the animated camera's eye and target coincide at {}",
+                camera.eye
+            ));
+        }
+        if view.cross(camera.up).length_squared() == 0.0 {
+            return Err(format!(
+                "the animated camera's up {} is parallel to its view direction {view}",
+                camera.up
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// [`animate`] on a loaded scene.
 pub fn animate_scene(scene: &mut Scene, time: f32) {
     animate(&mut scene.world, &mut scene.materials, time);
