@@ -155,17 +155,41 @@ pub fn occluded(scene: &FlatScene, ray: &Ray) -> bool {
         || scene.tlas.occluded(ray, |item, r| occludes(scene, item, r))
 }
 
-#[allow(clippy::needless_range_loop, reason = "a lane indexes several SoA arrays at once")]
+/// Scenes with more bounded objects than this trace primary packets lane by lane.
+pub const PACKET_TLAS_LIMIT: usize = 16;
+
+/// At most this many active lanes reaching a mesh instance trace it as single rays.
+pub const SINGLE_RAY_THRESHOLD: u32 = 2;
+
 /// Closest hits of up to 8 rays (lanes set in `rays.active`); `hits[l]` is `None` for misses
 /// and inactive lanes. Identical to calling [`intersect`] per lane.
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several SoA arrays at once"
+)]
 pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
     *hits = [None; 8];
+    if scene.first_plane > PACKET_TLAS_LIMIT {
+        // Many objects: closest-first single rays through the top level cull better than the
+        // packet traversal (1,000 overlapping bunny instances, 1 thread: 0.9 s single vs 1.9 s
+        // packets; one 871k-triangle dragon: packets 15 % faster). Same hits either way.
+        for l in 0..PACKET_LANES {
+            if rays.active & (1 << l) != 0 {
+                hits[l] = intersect(scene, &lane(rays, l));
+            }
+        }
+        return;
+    }
     let mut packet = *rays;
     scene
         .tlas
         .intersect_packet(&mut packet, |item, packet, lanes| {
             let object = &scene.objects[item as usize];
-            if let ObjectShape::Mesh { mesh } = object.shape {
+            // A packet pays off only when enough of its lanes reach the object (Embree's hybrid
+            // traversal switches to single rays below a threshold the same way).
+            if let ObjectShape::Mesh { mesh } = object.shape
+                && lanes.count_ones() > SINGLE_RAY_THRESHOLD
+            {
                 // Whole packet through the mesh's BVH, in object space.
                 let mut local = *packet;
                 local.active = lanes;
