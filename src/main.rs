@@ -362,7 +362,18 @@ fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Res
     }
     for name in names {
         if let Some(pixels) = film.component(&name) {
-            let path = PathBuf::from(format!("{}.{name}.png", prefix.display()));
+            // A light name may hold characters a file name cannot.
+            let file_name: String = name
+                .chars()
+                .map(|c| {
+                    if matches!(c, '/' | '\\' | '\0') {
+                        '_'
+                    } else {
+                        c
+                    }
+                })
+                .collect();
+            let path = PathBuf::from(format!("{}.{file_name}.png", prefix.display()));
             film::png_out::write_png(&path, film.width, film.height, &pixels, encoding)?;
         }
     }

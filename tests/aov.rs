@@ -213,7 +213,9 @@ fn exr_round_trip_is_bit_exact_with_the_documented_channels() {
 }
 
 #[test]
-fn duplicate_dotted_and_missing_light_names_become_unique_channels() {
+fn dotted_and_missing_light_names_become_unique_channels() {
+    // The writer never emits two lights with one channel prefix, even for films not made by
+    // the scene loader (which already rejects duplicate light names).
     let names = aov::channel_light_names(&[
         "lamp".into(),
         "lamp".into(),
@@ -233,7 +235,7 @@ fn duplicate_dotted_and_missing_light_names_become_unique_channels() {
             [Camera(eye: (0, 0, 5), target: (0, 0, 0))],
             [Sphere(radius: 1)],
             [Name("lamp"), PointLight(position: (2, 2, 2))],
-            [Name("lamp"), PointLight(position: (-2, 2, 2), diffuse: (0.2, 0.2, 0.2))],
+            [PointLight(position: (-2, 2, 2), diffuse: (0.2, 0.2, 0.2))],
             [Name("desk.lamp"), DirectionalLight(direction: (0, 0, -1))],
         ],
     )"#;
@@ -242,10 +244,10 @@ fn duplicate_dotted_and_missing_light_names_become_unique_channels() {
     let path = dir.path("names.exr");
     aov::write_aov(&path, &film, feny::scene::Encoding::Direct).expect("write");
     let read = aov::read_aov(&path).expect("read");
-    assert_eq!(read.film.light_names, ["lamp", "lamp#2", "desk.lamp"]);
+    assert_eq!(read.film.light_names, ["lamp", "light1", "desk.lamp"]);
     assert_eq!(
         aov::read_aov_light_names(&path).expect("header"),
-        ["lamp", "lamp#2", "desk.lamp"]
+        ["lamp", "light1", "desk.lamp"]
     );
     // Same buffers, in the same slots.
     assert_eq!(read.film.terms, film.terms);
@@ -257,7 +259,7 @@ fn duplicate_dotted_and_missing_light_names_become_unique_channels() {
             .iter()
             .any(|c| c.name.to_string() == n)
     };
-    assert!(has("lamp#2.diffuse.R") && has("desk.lamp.specular.B") && has("lamp.ambient.G"));
+    assert!(has("light1.diffuse.R") && has("desk.lamp.specular.B") && has("lamp.ambient.G"));
 }
 
 #[test]

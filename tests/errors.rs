@@ -341,3 +341,44 @@ fn bad_mesh_file_is_located() {
     assert_eq!(r.status.code(), Some(1));
     assert_has(&r.stderr, &["s2.ron:6:10", "none.obj` not found"]);
 }
+
+#[test]
+fn two_lights_with_one_name() {
+    let from = "[PointLight(position: (1, 2, 3))],";
+    let to = "[Name(\"lamp\"), PointLight(position: (1, 2, 3))],\n        [Name(\"lamp\"), DirectionalLight(direction: (0, -1, 0))],";
+    let e = fails("light_names", from, to);
+    let src = BASE.replacen(from, to, 1);
+    let second = src.rfind("Name(\"lamp\")").expect("second name");
+    let line = src[..second].matches('\n').count() + 1;
+    let column = src[..second]
+        .rsplit('\n')
+        .next()
+        .unwrap_or("")
+        .chars()
+        .count()
+        + 1;
+    assert_has(
+        &e,
+        &[
+            &format!("s.ron:{line}:{column}"),
+            "a second light is named \"lamp\" (entity 2 is too)",
+        ],
+    );
+}
+
+#[test]
+fn material_without_a_shape() {
+    let from = "[PointLight(position: (1, 2, 3))],";
+    let to = "[PointLight(position: (1, 2, 3))],\n        [Material(\"red\")],";
+    let e = fails("material_alone", from, to);
+    let src = BASE.replacen(from, to, 1);
+    let at = src.rfind("Material(\"red\")").expect("material");
+    let line = src[..at].matches('\n').count() + 1;
+    assert_has(
+        &e,
+        &[
+            &format!("s.ron:{line}:10"),
+            "entity 3 has a Material but no shape",
+        ],
+    );
+}

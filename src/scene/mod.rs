@@ -121,6 +121,8 @@ struct Spawner<'a> {
     /// How many of each component we have passed, to find the next one's offset.
     seen: HashMap<&'static str, usize>,
     cameras: usize,
+    /// Light names seen so far, with the entity that has each.
+    light_names: HashMap<String, usize>,
 }
 
 impl<'a> Spawner<'a> {
@@ -136,6 +138,7 @@ impl<'a> Spawner<'a> {
             occurrences: component_occurrences(source),
             seen: HashMap::new(),
             cameras: 0,
+            light_names: HashMap::new(),
         }
     }
 
@@ -160,6 +163,8 @@ impl<'a> Spawner<'a> {
         let mut has_material = false;
         let mut has_transform = false;
         let mut has_name = false;
+        let mut name: Option<(String, std::ops::Range<usize>)> = None;
+        let mut material_span = 0..0;
         let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>)> = None;
         for component in components {
             let word = component_word(component);
@@ -181,6 +186,7 @@ impl<'a> Spawner<'a> {
                 Component::Name(n) => {
                     duplicate(has_name, "Name")?;
                     has_name = true;
+                    name = Some((n.clone(), span.clone()));
                     b.add(Name(n.clone()));
                 }
                 Component::Transform(t) => {
@@ -221,6 +227,7 @@ impl<'a> Spawner<'a> {
                 Component::Material(m) => {
                     duplicate(has_material, "Material")?;
                     has_material = true;
+                    material_span = span.clone();
                     let id = match m {
                         MaterialRef::Inline(m) => {
                             self.materials.push(*m);
@@ -293,8 +300,22 @@ impl<'a> Spawner<'a> {
         if let Some((a, span)) = animation {
             self.animation(&mut b, a, span)?;
         }
+        if let (Some(_), Some((n, span))) = (light, &name) {
+            // Light names select term buffers, EXR channels and `feny relight --light NAME`, so
+            // they must be unique.
+            if let Some(first) = self.light_names.insert(n.clone(), index) {
+                return Err(self
+                    .error(
+                        span.clone(),
+                        format!("a second light is named \"{n}\" (entity {first} is too)"),
+                        "second light of this name",
+                    )
+                    .with_help("light names pick the light's term images and relighting channels: give each light its own name")
+                    .into());
+            }
+        }
         if has_material && shape.is_none() {
-            let span = self.occurrences.get("Material").map_or(0..0, |_| 0..0);
+            let span = material_span.clone();
             return Err(self
                 .error(
                     span,
