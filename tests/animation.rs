@@ -600,27 +600,42 @@ fn a_killed_sequence_resumes_to_the_same_files() {
     let out = dir.path("killed");
     std::fs::create_dir_all(&out).expect("mkdir");
     let pattern = out.join("frame_####.png").to_string_lossy().into_owned();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_feny"))
-        .args(["render", &scene, "--frames", range, "-q", "-o", &pattern])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn feny");
-    // Wait for a few finished frames, then kill it wherever it is.
-    let started = Instant::now();
-    while files(&out).keys().filter(|n| n.ends_with(".png")).count() < 3
-        && started.elapsed() < Duration::from_secs(60)
-    {
-        std::thread::sleep(Duration::from_millis(5));
+    let complete = |dir: &Path| files(dir).keys().filter(|n| n.ends_with(".png")).count();
+    // Kill it several times, each time a few frames later and a little later within the
+    // frame (so kills land in tracing and in writing), resuming in between.
+    let mut interrupted = 0;
+    for round in 0..4u64 {
+        let before = complete(&out);
+        let mut args = vec!["render", &*scene, "--frames", range, "-q", "-o", &*pattern];
+        if round > 0 {
+            args.push("--resume");
+        }
+        let mut child = Command::new(env!("CARGO_BIN_EXE_feny"))
+            .args(&args)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn feny");
+        let started = Instant::now();
+        while complete(&out) < before + 3
+            && child.try_wait().expect("poll").is_none()
+            && started.elapsed() < Duration::from_secs(60)
+        {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        std::thread::sleep(Duration::from_millis(round * 7));
+        if child.try_wait().expect("poll").is_none() {
+            interrupted += 1;
+        }
+        // Killing a process that has already exited is not an error worth failing on.
+        let _ = child.kill();
+        child.wait().expect("reap");
     }
-    let interrupted = child.try_wait().expect("poll").is_none();
-    child.kill().expect("kill");
-    child.wait().expect("reap");
-    // What a kill during a write leaves behind (planted, so the test does not depend on when
-    // the kill lands): a stale temporary of the atomic writer, and for a frame that exists.
+    // What a kill during a write leaves behind (planted, so the test does not depend on where
+    // the kills landed): a stale temporary of the atomic writer.
     std::fs::write(out.join(".frame_0030.png.4000000.tmp"), b"half a png").expect("plant");
     let partial = files(&out).keys().filter(|n| !n.starts_with('.')).count();
-    eprintln!("killed while running: {interrupted}; {partial} of 60 frames were complete");
+    eprintln!("killed {interrupted} of 4 runs while running; {partial} of 60 frames were complete");
 
     let resumed = run_into("killed", true);
     assert!(resumed.status.success());
@@ -634,8 +649,8 @@ fn a_killed_sequence_resumes_to_the_same_files() {
         after, whole,
         "resumed files differ from an uninterrupted run"
     );
-    if interrupted {
-        assert!(partial < 60, "the run was killed before the end");
+    if interrupted == 4 {
+        assert!(partial < 60, "the runs were killed before the end");
     }
     // Resuming a complete sequence renders nothing and changes nothing.
     let again = run_into("killed", true);
