@@ -32,6 +32,10 @@
 //! let centre = film.beauty()[(12 * 32 + 16) as usize];
 //! assert!(centre.x > centre.y, "a red sphere lit from the front: {centre}");
 //! ```
+//!
+//! One known exception to the order: `scene` names `anim::Animation`, the component that holds
+//! keyframe tracks, because a scene file declares them; the `anim` system that applies them each
+//! frame is downstream of `scene`.
 #![warn(missing_docs)]
 
 pub mod error;

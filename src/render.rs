@@ -81,6 +81,30 @@ fn hash3(x: u32, y: u32, z: u32) -> u32 {
     h
 }
 
+/// The worker pool for `threads` threads, built once and reused by every later frame (0: the
+/// global pool, all cores).
+fn thread_pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
+    use std::sync::{Arc, Mutex, OnceLock};
+    static POOL: OnceLock<Mutex<Option<(usize, Arc<rayon::ThreadPool>)>>> = OnceLock::new();
+    if threads == 0 {
+        return None;
+    }
+    let mut cached = POOL.get_or_init(|| Mutex::new(None)).lock().ok()?;
+    if let Some((n, pool)) = cached.as_ref()
+        && *n == threads
+    {
+        return Some(pool.clone());
+    }
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .ok()?,
+    );
+    *cached = Some((threads, pool.clone()));
+    Some(pool)
+}
+
 /// One tile's results, pixel-major inside the tile.
 struct TileResult {
     x0: u32,
@@ -123,12 +147,9 @@ pub fn render(
             })
             .collect()
     };
-    let results = match rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads)
-        .build()
-    {
-        Ok(pool) => pool.install(run),
-        Err(_) => run(),
+    let results = match thread_pool(options.threads) {
+        Some(pool) => pool.install(run),
+        None => run(),
     };
 
     let mut film = Film::new(width, height, scene.lights.names.clone());

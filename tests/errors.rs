@@ -382,3 +382,17 @@ fn material_without_a_shape() {
         ],
     );
 }
+
+#[test]
+fn a_number_where_a_vector_belongs() {
+    let (from, to) = ("position: (1, 2, 3)", "position: 2");
+    let e = fails("vector", from, to);
+    assert_has(
+        &e,
+        &[
+            &at(from, to, "2)]"),
+            "Expected opening `(` for struct `Vec3`",
+            "vectors and colours are written as tuples",
+        ],
+    );
+}

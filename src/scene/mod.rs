@@ -680,6 +680,14 @@ fn ron_diagnostic(path: &Path, source: &str, e: &ron::error::SpannedError) -> Di
             Some("this field takes an integer, e.g. `8`, not `8.5`".into()),
         ),
         E::ExpectedBoolean => ("expected `true` or `false`", None),
+        E::ExpectedNamedStructLike(name) if name.starts_with("Vec") || *name == "Quat" => (
+            "expected a tuple here",
+            Some("vectors and colours are written as tuples, e.g. `(0, 1, 0)`".into()),
+        ),
+        E::ExpectedStructLike | E::ExpectedNamedStructLike(_) => (
+            "expected `(` here",
+            Some("this value is written in parentheses, e.g. `(radius: 1)` or `(0, 1, 0)`".into()),
+        ),
         E::ExpectedString => (
             "expected a quoted string",
             Some("names and file paths are written in double quotes".into()),
