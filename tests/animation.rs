@@ -176,15 +176,7 @@ fn check_fails(name: &str, anim: &str) -> String {
 fn at(anim: &str, needle: &str) -> String {
     let src = BASE.replace("ANIM", anim);
     let offset = src.find(needle).expect("needle in the scene");
-    let line = src[..offset].matches('\n').count() + 1;
-    let column = src[..offset]
-        .rsplit('\n')
-        .next()
-        .unwrap_or("")
-        .chars()
-        .count()
-        + 1;
-    format!("s.ron:{line}:{column}")
+    common::location("s.ron", &src, offset)
 }
 
 #[test]

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{TempDir, feny};
+use common::{TempDir, feny, location};
 
 const BASE: &str = r#"(
     settings: (width: 8, height: 8),
@@ -20,15 +20,7 @@ const BASE: &str = r#"(
 fn at(from: &str, to: &str, needle: &str) -> String {
     let src = BASE.replacen(from, to, 1);
     let offset = src.find(needle).expect("needle in the edited scene");
-    let line = src[..offset].matches('\n').count() + 1;
-    let column = src[..offset]
-        .rsplit('\n')
-        .next()
-        .unwrap_or("")
-        .chars()
-        .count()
-        + 1;
-    format!("s.ron:{line}:{column}")
+    location("s.ron", &src, offset)
 }
 
 /// Renders `BASE` with `from` replaced by `to`, expects failure and returns stderr.
@@ -360,7 +352,7 @@ fn two_lights_with_one_name() {
     assert_has(
         &e,
         &[
-            &format!("s.ron:{line}:{column}"),
+            &location("s.ron", &src, second),
             "a second light is named \"lamp\" (entity 2 is too)",
         ],
     );
@@ -373,11 +365,10 @@ fn material_without_a_shape() {
     let e = fails("material_alone", from, to);
     let src = BASE.replacen(from, to, 1);
     let at = src.rfind("Material(\"red\")").expect("material");
-    let line = src[..at].matches('\n').count() + 1;
     assert_has(
         &e,
         &[
-            &format!("s.ron:{line}:10"),
+            &location("s.ron", &src, at),
             "entity 3 has a Material but no shape",
         ],
     );

@@ -75,3 +75,17 @@ pub fn feny(args: &[&str]) -> Run {
 pub fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
+
+/// `FILE:LINE:COLUMN` of the byte `offset` in `src`, as feny prints it (1-based; columns count
+/// characters).
+pub fn location(file: &str, src: &str, offset: usize) -> String {
+    let line = src[..offset].matches('\n').count() + 1;
+    let column = src[..offset]
+        .rsplit('\n')
+        .next()
+        .unwrap_or("")
+        .chars()
+        .count()
+        + 1;
+    format!("{file}:{line}:{column}")
+}
