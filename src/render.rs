@@ -85,7 +85,9 @@ fn hash3(x: u32, y: u32, z: u32) -> u32 {
 /// global pool, all cores).
 fn thread_pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
     use std::sync::{Arc, Mutex, OnceLock};
-    static POOL: OnceLock<Mutex<Option<(usize, Arc<rayon::ThreadPool>)>>> = OnceLock::new();
+    /// The last pool built, with its thread count.
+    type Cached = Option<(usize, Arc<rayon::ThreadPool>)>;
+    static POOL: OnceLock<Mutex<Cached>> = OnceLock::new();
     if threads == 0 {
         return None;
     }

@@ -341,14 +341,6 @@ fn two_lights_with_one_name() {
     let e = fails("light_names", from, to);
     let src = BASE.replacen(from, to, 1);
     let second = src.rfind("Name(\"lamp\")").expect("second name");
-    let line = src[..second].matches('\n').count() + 1;
-    let column = src[..second]
-        .rsplit('\n')
-        .next()
-        .unwrap_or("")
-        .chars()
-        .count()
-        + 1;
     assert_has(
         &e,
         &[

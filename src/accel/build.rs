@@ -595,13 +595,32 @@ fn collapse_rec<F: FnMut(u32, u32) -> u32>(
             }
         }
         let Some(k) = best else { break };
+        // replace it by its two children in place, keeping the slots in tree order
         let cb = bin[ch[k] as usize];
+        ch.copy_within(k + 1..n, k + 2);
         ch[k] = cb.a;
-        ch[n] = cb.b;
+        ch[k + 1] = cb.b;
         n += 1;
     }
     let idx = nodes.len();
-    nodes.push(Node::empty());
+    let mut node = Node::empty();
+    // the axis along which the children's centres spread most: slots are roughly
+    // sorted along it (tree order), which the any-hit traversal uses
+    let (mut clo, mut chi) = (f32x4::splat(f32::INFINITY), f32x4::splat(f32::NEG_INFINITY));
+    for &c in &ch[..n] {
+        let cb = &bin[c as usize];
+        clo = clo.fast_min(cb.lo + cb.hi);
+        chi = chi.fast_max(cb.lo + cb.hi);
+    }
+    let ext = (chi - clo).to_array();
+    node.axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+        0
+    } else if ext[1] >= ext[2] {
+        1
+    } else {
+        2
+    };
+    nodes.push(node);
     for k in 0..n {
         let r = collapse_rec(bin, ch[k], nodes, emit);
         let node = &mut nodes[idx];

@@ -45,6 +45,8 @@ pub(crate) const HALVES: usize = WIDTH / 4;
 pub(crate) struct Node {
     pub planes: [[f32x4; HALVES]; 6],
     pub child: [u32; WIDTH],
+    /// Axis along which the children are (roughly) ordered, slot 0 lowest.
+    pub axis: u32,
 }
 
 impl Node {
@@ -54,6 +56,7 @@ impl Node {
         Node {
             planes: [inf, inf, inf, ninf, ninf, ninf],
             child: [EMPTY; WIDTH],
+            axis: 0,
         }
     }
 

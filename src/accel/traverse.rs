@@ -127,13 +127,25 @@ fn traverse_oct<const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> 
             }
             let tn = flat(tn);
             if !ORDERED {
-                let mut m = rest;
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    stack.push((node.child[i], tn[i]));
+                // front to back along the node's axis: slots are in tree order
+                if (OCT >> node.axis) & 1 == 0 {
+                    let mut m = rest;
+                    while m != 0 {
+                        let i = 31 - m.leading_zeros() as usize;
+                        m &= !(1 << i);
+                        stack.push((node.child[i], tn[i]));
+                    }
+                    cur = node.child[i0];
+                } else {
+                    let last = 31 - mask.leading_zeros() as usize;
+                    let mut m = mask & !(1 << last);
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        stack.push((node.child[i], tn[i]));
+                    }
+                    cur = node.child[last];
                 }
-                cur = node.child[i0];
                 continue;
             }
             if rest & (rest - 1) == 0 {
@@ -372,14 +384,16 @@ fn single_lanes<L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
 
 /// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
 /// distance; a lane is finished when it becomes `-inf`. `leaf(ref, lanes, cull)`
-/// tests a leaf for the given lanes (those whose ray hits the leaf's box) and lowers
-/// their `cull`.
+/// tests a leaf for the given lanes and lowers their `cull`. With `LANE_TEST` the
+/// lanes passed are exactly those whose ray hits the leaf's box (per-lane 8-wide box
+/// test of leaf children, as `Bvh` promises); without it, all live lanes whose
+/// frustum reaches the leaf (the triangle test decides; measured slightly faster).
 ///
 /// Coherent groups: interior nodes are culled and ordered with the group's frustum
-/// only (one test per node for all lanes); a leaf child gets a per-lane 8-wide box test to
-/// find its lanes. Entries are popped unless their frustum distance exceeds every
-/// live lane's `cull`. When at most `SWITCH_LANES` lanes are live the rest of the
-/// traversal continues per lane. Incoherent groups are traced per lane.
+/// only (one test per node for all lanes). Entries are popped unless their frustum
+/// distance exceeds every live lane's `cull`. When at most `SWITCH_LANES` lanes are
+/// live the rest of the traversal continues per lane. Incoherent groups are traced
+/// per lane.
 #[inline(always)]
 pub(crate) fn traverse_packet<
     const LANE_TEST: bool,

@@ -273,21 +273,31 @@ impl TriangleBvh {
             isect_cost: 1.0,
         };
         let bin = build_binary(&mut prims, &mut ids, &params);
-        let mut blocks: Vec<TriBlock> = Vec::with_capacity(prims.len() / 3 + 1);
-        let mut tmp = Vec::with_capacity(4);
+        // collapse first, recording each block's primitive range; the blocks (random
+        // reads of the input triangles) are then filled in parallel
+        let mut ranges: Vec<(u32, u32)> = Vec::with_capacity(prims.len() / 3 + 1);
         let (nodes, root) = collapse(&bin, |start, count| {
-            let first = blocks.len() as u32;
-            let s = start as usize;
-            for chunk in ids[s..s + count as usize].chunks(4) {
-                tmp.clear();
-                for &id in chunk {
-                    tmp.push((triangles[id as usize], id));
-                }
-                blocks.push(TriBlock::new(&tmp));
+            let first = ranges.len() as u32;
+            let mut s = start;
+            while s < start + count {
+                let n = (start + count - s).min(4);
+                ranges.push((s, n));
+                s += n;
             }
             let nb = count.div_ceil(4);
             LEAF_BIT | ((nb - 1) << BLOCK_COUNT_SHIFT) | first
         });
+        let blocks: Vec<TriBlock> = ranges
+            .par_iter()
+            .with_min_len(1024)
+            .map(|&(s, n)| {
+                let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
+                for (k, &id) in ids[s as usize..(s + n) as usize].iter().enumerate() {
+                    tmp[k] = (triangles[id as usize], id);
+                }
+                TriBlock::new(&tmp[..n as usize])
+            })
+            .collect();
         let bounds = if root == EMPTY {
             Aabb::empty()
         } else {
