@@ -4,7 +4,10 @@
 //! Each scene renders a 1×1 image: its one ray goes through the pixel centre, straight along
 //! the camera's forward axis, so it hits the camera target. The expected values are the worked
 //! values of `spec/lighting.md`, or are computed here from the equation written out by hand.
-#![allow(clippy::excessive_precision, reason = "the spec's worked values, digit for digit")]
+#![allow(
+    clippy::excessive_precision,
+    reason = "the spec's worked values, digit for digit"
+)]
 
 use feny::film::Film;
 use feny::flat::{FlatScene, build_meshes};

@@ -429,7 +429,10 @@ fn default_fov() -> f32 {
 
 /// One entry of an entity's component list in a scene file.
 #[derive(Debug, Clone, Deserialize)]
-#[allow(clippy::large_enum_variant, reason = "parsed once per entity, then moved into the world")]
+#[allow(
+    clippy::large_enum_variant,
+    reason = "parsed once per entity, then moved into the world"
+)]
 #[serde(deny_unknown_fields)]
 pub enum Component {
     /// See [`Name`].
