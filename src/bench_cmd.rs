@@ -21,13 +21,13 @@ pub struct BenchArgs {
     #[arg(long, default_value_t = 1080)]
     pub height: u32,
     /// Eye position `x,y,z` (default: the scene's camera, or framing the mesh from +z).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub eye: Option<DVec3>,
     /// Point looked at `x,y,z` (default: the scene's target, or the mesh's centre).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub target: Option<DVec3>,
     /// Up vector `x,y,z` (default `0,1,0`).
-    #[arg(long, value_parser = parse_vec3)]
+    #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true)]
     pub up: Option<DVec3>,
     /// Full vertical field of view in degrees (default: the scene's, or 30).
     #[arg(long)]
@@ -44,6 +44,10 @@ pub struct BenchArgs {
     /// Comma-separated modes: single, packet8, occluded1, occluded8.
     #[arg(long, default_value = "single,packet8,occluded1,occluded8")]
     pub modes: String,
+    /// Keep the precomputed (untimed) ray directions in pixel order, as the Embree harness does,
+    /// instead of tile by tile in trace order. Same rays; only their memory layout differs.
+    #[arg(long)]
+    pub pixel_order_rays: bool,
 }
 
 fn parse_vec3(s: &str) -> std::result::Result<DVec3, String> {
@@ -100,6 +104,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         threads: args.threads,
         build_repeat: args.build_repeat.max(1),
         modes,
+        tile_major_rays: !args.pixel_order_rays,
         ..BenchOptions::default()
     };
     let report = throughput::run(&triangles, &camera, &options);
