@@ -156,6 +156,9 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     }
     let started = Instant::now();
     let mut scene = scene::load(&args.scene)?;
+    if !args.quiet {
+        warn_degenerate(&scene);
+    }
     let time = args.time.unwrap_or(0.0);
     if !time.is_finite() {
         return Err(Error::Usage(
@@ -252,6 +255,9 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         None => Shard::ALL,
     };
     let mut scene = scene::load(&args.scene)?;
+    if !args.quiet {
+        warn_degenerate(&scene);
+    }
     let settings = settings_with_overrides(&scene, args)?;
     let range = match &args.frames {
         Some(r) => feny::anim::FrameRange::parse(r).map_err(|m| Error::Usage(format!("--frames: {m}")))?,
@@ -427,6 +433,20 @@ fn print_stats(stats: &RenderStats, setup: std::time::Duration, write: std::time
     );
 }
 
+/// Tells the user which mesh files had zero-area triangles (they are skipped, not rendered).
+fn warn_degenerate(scene: &Scene) {
+    for m in &scene.meshes {
+        if m.degenerate_skipped > 0 {
+            eprintln!(
+                "warning: {}: skipped {} degenerate (zero-area) triangle{}",
+                m.path.display(),
+                m.degenerate_skipped,
+                if m.degenerate_skipped == 1 { "" } else { "s" }
+            );
+        }
+    }
+}
+
 fn check_command(path: &Path) -> Result<()> {
     let scene = scene::load(path)?;
     let world = &scene.world;
@@ -478,15 +498,7 @@ fn check_command(path: &Path) -> Result<()> {
     for (asset, accel) in scene.meshes.iter().zip(&accels) {
         println!("  bvh {}: {}", asset.path.display(), accel.bvh.stats());
     }
-    for m in &scene.meshes {
-        if m.degenerate_skipped > 0 {
-            eprintln!(
-                "warning: {}: skipped {} degenerate (zero-area) triangles",
-                m.path.display(),
-                m.degenerate_skipped
-            );
-        }
-    }
+    warn_degenerate(&scene);
     Ok(())
 }
 

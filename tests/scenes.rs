@@ -159,3 +159,78 @@ fn summary_line_reports_time_rays_and_throughput() {
         r.stderr
     );
 }
+
+fn render_text(src: &str, dir: &TempDir) -> feny::film::Film {
+    let path = dir.write("edge.ron", src);
+    let scene = feny::scene::load(&path).expect("scene loads");
+    let meshes = build_meshes(&scene);
+    let flat = FlatScene::extract(&scene, &meshes, scene.settings);
+    render(&flat, &RenderOptions::default(), None).0
+}
+
+#[test]
+fn a_scene_with_only_a_camera_renders_its_background() {
+    let dir = TempDir::new("empty");
+    let film = render_text(
+        r#"(settings: (width: 9, height: 5, background: (0.1, 0.2, 0.3)),
+            entities: [[Camera()]])"#,
+        &dir,
+    );
+    assert!(film.beauty().iter().all(|p| *p == Vec3::new(0.1, 0.2, 0.3)));
+    assert!(film.depth.iter().all(|d| d.is_infinite()));
+}
+
+#[test]
+fn degenerate_and_single_triangle_meshes_render_without_nan() {
+    let dir = TempDir::new("degenerate");
+    // Every face of `flat.obj` has zero area; `one.obj` is a single triangle.
+    dir.write("flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 1 1 2\n");
+    dir.write("one.obj", "v -1 -1 0\nv 1 -1 0\nv 0 1 0\nf 1 2 3\n");
+    let film = render_text(
+        r#"(settings: (width: 16, height: 12, mode: Trace),
+            entities: [
+                [Camera(eye: (0, 0, 4), target: (0, 0, 0))],
+                [Mesh(file: "flat.obj")],
+                [Mesh(file: "one.obj"), Material(reflectivity: (0.5, 0.5, 0.5))],
+                [PointLight(position: (0, 0, 3))],
+            ])"#,
+        &dir,
+    );
+    let beauty = film.beauty();
+    assert!(
+        beauty.iter().all(|p| p.is_finite()),
+        "no NaN or infinity in the image"
+    );
+    let hits = film.depth.iter().filter(|d| d.is_finite()).count();
+    assert!(
+        hits > 10 && hits < 16 * 12,
+        "the single triangle covers part of the image: {hits}"
+    );
+    // Camera rays along the axes (direction components exactly 0) hit the triangle's centre.
+    let centre = film.depth[6 * 16 + 8];
+    assert!((centre - 4.0).abs() < 0.01, "depth at the centre {centre}");
+}
+
+#[test]
+fn degenerate_triangles_are_skipped_with_a_warning() {
+    let dir = TempDir::new("warn");
+    dir.write("m.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 2\n");
+    let scene = dir.write(
+        "s.ron",
+        r#"(settings: (width: 4, height: 4), entities: [[Camera()], [Mesh(file: "m.obj")]])"#,
+    );
+    let out = dir.path("o.png");
+    let r = feny(&[
+        "render",
+        scene.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", r.stderr);
+    assert!(
+        r.stderr
+            .contains("m.obj: skipped 1 degenerate (zero-area) triangle"),
+        "{}",
+        r.stderr
+    );
+}
