@@ -108,14 +108,13 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ..BenchOptions::default()
     };
     let report = throughput::run(&triangles, &camera, &options);
-    println!(
+    out!(
         "mesh file={} triangles={}",
         args.input.display(),
         triangles.len()
     );
-    print!("{}", report.machine_lines());
-    println!();
-    print!("{}", report.table());
+    out!("{}", report.machine_lines());
+    out!("{}", report.table().trim_end());
     Ok(())
 }
 

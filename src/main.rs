@@ -6,6 +6,19 @@ use std::time::Instant;
 
 use clap::{Parser, Subcommand, ValueEnum};
 
+/// Writes a line to standard output. When the reader has gone away (`feny check s.ron | head -1`)
+/// feny stops quietly, as Unix tools do, instead of panicking on the broken pipe.
+macro_rules! out {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        if let Err(e) = writeln!(std::io::stdout(), $($arg)*)
+            && e.kind() == std::io::ErrorKind::BrokenPipe
+        {
+            std::process::exit(0);
+        }
+    }};
+}
+
 mod bench_cmd;
 
 use feny::error::{Error, Result};
@@ -215,7 +228,7 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     if args.stats {
         print_stats(&stats, setup, write_time);
         if args.aov.is_some() {
-            println!("stats aov_write_ms={:.3}", aov_time.as_secs_f64() * 1e3);
+            out!("stats aov_write_ms={:.3}", aov_time.as_secs_f64() * 1e3);
         }
     }
     Ok(())
@@ -325,7 +338,7 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         );
     }
     if args.stats {
-        print!("{}", report.stats_lines());
+        out!("{}", report.stats_lines().trim_end());
     }
     if let Some(preview) = &args.preview {
         film::atomic::check_writable(preview)?;
@@ -409,14 +422,16 @@ fn print_stats(stats: &RenderStats, setup: std::time::Duration, write: std::time
     let busy = (stats.primary_time + stats.shading_time)
         .as_secs_f64()
         .max(1e-12);
-    println!("stats setup_ms={:.3}", setup.as_secs_f64() * 1e3);
-    println!("stats render_ms={:.3}", stats.elapsed.as_secs_f64() * 1e3);
-    println!("stats write_ms={:.3}", write.as_secs_f64() * 1e3);
-    println!(
+    out!("stats setup_ms={:.3}", setup.as_secs_f64() * 1e3);
+    out!("stats render_ms={:.3}", stats.elapsed.as_secs_f64() * 1e3);
+    out!("stats write_ms={:.3}", write.as_secs_f64() * 1e3);
+    out!(
         "stats primary_rays={} shadow_rays={} secondary_rays={}",
-        stats.rays.primary, stats.rays.shadow, stats.rays.secondary
+        stats.rays.primary,
+        stats.rays.shadow,
+        stats.rays.secondary
     );
-    println!(
+    out!(
         "stats primary_share={:.3} shading_share={:.3}",
         stats.primary_time.as_secs_f64() / busy,
         stats.shading_time.as_secs_f64() / busy
@@ -425,7 +440,7 @@ fn print_stats(stats: &RenderStats, setup: std::time::Duration, write: std::time
     // the rest (local shading, including the shading of secondary hits).
     let (shadow, secondary) = (stats.rays.shadow_time, stats.rays.secondary_time);
     let local = stats.shading_time.saturating_sub(shadow + secondary);
-    println!(
+    out!(
         "stats shadow_share={:.3} secondary_share={:.3} local_shading_share={:.3}",
         shadow.as_secs_f64() / busy,
         secondary.as_secs_f64() / busy,
@@ -470,25 +485,30 @@ fn check_command(path: &Path) -> Result<()> {
         }
     };
     let triangles: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
-    println!("{}: ok", path.display());
-    println!("  entities:  {entities}");
-    println!("  shapes:    {}", list(&shapes));
-    println!("  lights:    {}", list(&lights));
-    println!("  materials: {}", scene.materials.len());
-    println!(
+    out!("{}: ok", path.display());
+    out!("  entities:  {entities}");
+    out!("  shapes:    {}", list(&shapes));
+    out!("  lights:    {}", list(&lights));
+    out!("  materials: {}", scene.materials.len());
+    out!(
         "  meshes:    {} file(s), {triangles} triangles",
         scene.meshes.len()
     );
     let s = &scene.settings;
-    println!(
+    out!(
         "  settings:  {}×{}, {} spp, {:?}, {:?} specular, {:?} encoding",
-        s.width, s.height, s.samples, s.mode, s.specular, s.encoding
+        s.width,
+        s.height,
+        s.samples,
+        s.mode,
+        s.specular,
+        s.encoding
     );
     let animated = world.query::<&feny::anim::Animation>().iter().count();
     if animated > 0 {
         let range =
             feny::frames::default_range(&scene).map_or("none".to_string(), |r| r.to_string());
-        println!(
+        out!(
             "  animation: {animated} animated entities, {} fps, frames {range}",
             s.fps
         );
@@ -496,7 +516,7 @@ fn check_command(path: &Path) -> Result<()> {
     // Bottom-level BVHs, as a render builds them (once per mesh file).
     let accels = flat::build_meshes(&scene);
     for (asset, accel) in scene.meshes.iter().zip(&accels) {
-        println!("  bvh {}: {}", asset.path.display(), accel.bvh.stats());
+        out!("  bvh {}: {}", asset.path.display(), accel.bvh.stats());
     }
     warn_degenerate(&scene);
     Ok(())

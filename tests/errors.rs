@@ -379,3 +379,22 @@ fn a_number_where_a_vector_belongs() {
         ],
     );
 }
+
+#[test]
+fn a_closed_stdout_stops_feny_quietly() {
+    // `feny check s.ron | head -1`: the reader goes away before feny writes. feny must neither
+    // panic nor report an error.
+    let dir = TempDir::new("pipe");
+    let scene = dir.write("s.ron", BASE);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_feny"))
+        .args(["check", scene.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("run feny");
+    drop(child.stdout.take());
+    let out = child.wait_with_output().expect("feny finishes");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}
