@@ -188,19 +188,12 @@ fn scene_triangles(path: &Path) -> Result<(Vec<[Vec3; 3]>, Option<CameraTuple>)>
             _ => {}
         }
     }
-    let camera = scene
-        .world
-        .query::<(&scene::Camera, Option<&scene::Transform>)>()
-        .iter()
-        .next()
-        .map(|(c, t)| {
-            let m = t.map_or(glam::Affine3A::IDENTITY, |t| t.matrix());
-            (
-                m.transform_point3(c.eye).as_dvec3(),
-                m.transform_point3(c.target).as_dvec3(),
-                m.transform_vector3(c.up).as_dvec3(),
-                f64::from(c.fov),
-            )
-        });
+    let c = feny::flat::world_camera(&scene);
+    let camera = Some((
+        c.eye.as_dvec3(),
+        c.target.as_dvec3(),
+        c.up.as_dvec3(),
+        f64::from(c.fov),
+    ));
     Ok((triangles, camera))
 }

@@ -6,34 +6,29 @@ mod common;
 
 use std::path::Path;
 
-use common::{TempDir, feny, repo};
+use common::{TempDir, feny};
 use feny::film::{Film, exr as aov};
-use feny::flat::{self, FlatScene};
-use feny::render::{self, RenderOptions};
+use feny::flat::FlatScene;
 use feny::scene::Mode;
 use feny::shade::{self, LightTerm};
 use glam::Vec3;
 
 fn flat_from(path: &Path, mode: Mode, width: u32, height: u32) -> FlatScene {
-    let scene = feny::scene::load(path).unwrap_or_else(|e| panic!("{}", e.report()));
-    let meshes = flat::build_meshes(&scene);
+    let scene = common::load_file(path);
     let mut settings = scene.settings;
     settings.width = width;
     settings.height = height;
     settings.samples = 1;
     settings.mode = mode;
-    FlatScene::extract(&scene, &meshes, settings)
+    common::flatten(&scene, settings)
 }
 
 fn flat_str(source: &str) -> FlatScene {
-    let scene = feny::scene::load_str(Path::new("test.ron"), source.to_string())
-        .unwrap_or_else(|e| panic!("{}", e.report()));
-    let meshes = flat::build_meshes(&scene);
-    FlatScene::extract(&scene, &meshes, scene.settings)
+    common::flat_from_str(source)
 }
 
 fn render(scene: &FlatScene) -> Film {
-    render::render(scene, &RenderOptions::default(), None).0
+    common::render_film(scene)
 }
 
 /// Multiplies light `slot`'s three colours by `m` (channel-wise).
@@ -72,12 +67,7 @@ fn assert_images_close(a: &[Vec3], b: &[Vec3], tolerance: f32, what: &str) {
 }
 
 fn scene_files() -> Vec<std::path::PathBuf> {
-    let mut files: Vec<_> = std::fs::read_dir(repo().join("scenes"))
-        .expect("scenes/")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
-        .collect();
-    files.sort();
+    let files = common::scene_files();
     assert!(files.len() >= 2, "{files:?}");
     files
 }

@@ -9,18 +9,14 @@
     reason = "the spec's worked values, digit for digit"
 )]
 
+mod common;
+
 use feny::film::Film;
-use feny::flat::{FlatScene, build_meshes};
-use feny::render::{RenderOptions, render};
 use feny::shade::{self, LightTerm};
 use glam::Vec3;
 
 fn render_src(src: &str) -> Film {
-    let scene = feny::scene::load_str("test.ron".as_ref(), src.to_string())
-        .unwrap_or_else(|e| panic!("scene should load: {}", e.report()));
-    let meshes = build_meshes(&scene);
-    let flat = FlatScene::extract(&scene, &meshes, scene.settings);
-    render(&flat, &RenderOptions::default(), None).0
+    common::render_film(&common::flat_from_str(src))
 }
 
 fn assert_close(got: Vec3, want: Vec3, tolerance: f32, what: &str) {

@@ -5,13 +5,10 @@ mod common;
 
 use common::{TempDir, repo};
 use feny::flat::{FlatScene, build_meshes};
-use feny::render::{RenderOptions, render};
 use glam::Vec3;
 
 fn render_scene(scene: &feny::scene::Scene) -> feny::film::Film {
-    let meshes = build_meshes(scene);
-    let flat = FlatScene::extract(scene, &meshes, scene.settings);
-    render(&flat, &RenderOptions::default(), None).0
+    common::render_film(&common::flatten(scene, scene.settings))
 }
 
 #[test]

@@ -7,18 +7,16 @@ use std::path::Path;
 
 use common::{TempDir, feny, repo};
 use feny::film::exr as aov;
-use feny::flat::{self, FlatScene};
+use feny::flat::FlatScene;
 use feny::relight::{self, LightEdit};
 use feny::render::{self, RenderOptions};
 use glam::Vec3;
 
 fn showcase(width: u32, height: u32) -> FlatScene {
-    let path = repo().join("scenes/trace-showcase.ron");
-    let scene = feny::scene::load(&path).unwrap_or_else(|e| panic!("{}", e.report()));
-    let meshes = flat::build_meshes(&scene);
+    let scene = common::load_file(&repo().join("scenes/trace-showcase.ron"));
     let mut settings = scene.settings;
     (settings.width, settings.height, settings.samples) = (width, height, 1);
-    FlatScene::extract(&scene, &meshes, settings)
+    common::flatten(&scene, settings)
 }
 
 fn scale_light(scene: &mut FlatScene, name: &str, m: Vec3) {

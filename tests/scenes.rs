@@ -5,17 +5,10 @@
 mod common;
 
 use common::{TempDir, feny, repo};
-use feny::flat::{FlatScene, build_meshes};
-use feny::render::{RenderOptions, render};
 use glam::Vec3;
 
 fn scene_files() -> Vec<std::path::PathBuf> {
-    let mut files: Vec<_> = std::fs::read_dir(repo().join("scenes"))
-        .expect("scenes/ exists")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
-        .collect();
-    files.sort();
+    let files = common::scene_files();
     assert!(
         files.len() >= 5,
         "showcase, one per light type, material study"
@@ -76,9 +69,7 @@ fn term_components_add_up_to_the_image_on_every_scene() {
         settings.width = 40;
         settings.height = 30;
         settings.samples = 1;
-        let meshes = build_meshes(&scene);
-        let flat = FlatScene::extract(&scene, &meshes, settings);
-        let (film, _) = render(&flat, &RenderOptions::default(), None);
+        let film = common::render_film(&common::flatten(&scene, settings));
         let beauty = film.beauty();
         let parts: Vec<Vec<Vec3>> = ["background", "emission", "ambient", "diffuse", "specular"]
             .iter()
@@ -161,11 +152,9 @@ fn summary_line_reports_time_rays_and_throughput() {
 }
 
 fn render_text(src: &str, dir: &TempDir) -> feny::film::Film {
-    let path = dir.write("edge.ron", src);
-    let scene = feny::scene::load(&path).expect("scene loads");
-    let meshes = build_meshes(&scene);
-    let flat = FlatScene::extract(&scene, &meshes, scene.settings);
-    render(&flat, &RenderOptions::default(), None).0
+    // Written to a file so mesh paths resolve next to it.
+    let scene = common::load_file(&dir.write("edge.ron", src));
+    common::render_film(&common::flatten(&scene, scene.settings))
 }
 
 #[test]

@@ -2,18 +2,15 @@
 //! shadows keep only the ambient part, no acne and no leaking at contact points, mirror
 //! reflection, Snell refraction, total internal reflection, `max_depth`, background on escape.
 
-use std::path::Path;
+mod common;
 
 use feny::accel::Ray;
-use feny::flat::{self, FlatScene};
+use feny::flat::FlatScene;
 use feny::shade::{self, FirstHit, LightTerm, PathSplit, RayCounts};
 use glam::{DVec3, Vec3};
 
 fn flat_scene(source: &str) -> FlatScene {
-    let scene = feny::scene::load_str(Path::new("test.ron"), source.to_string())
-        .unwrap_or_else(|e| panic!("{}", e.report()));
-    let meshes = flat::build_meshes(&scene);
-    FlatScene::extract(&scene, &meshes, scene.settings)
+    common::flat_from_str(source)
 }
 
 /// The term slots (and path split) of one camera ray from `origin` along `dir`.

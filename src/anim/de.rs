@@ -11,9 +11,8 @@ use serde::de::{
 };
 
 use super::track::{Interpolation, Key, Track};
-
-/// A check of one keyed value; `Err` holds the message.
-type Check<T> = fn(&T) -> Result<(), String>;
+// Keyframe values obey the same rules, with the same messages, as the scene's static values.
+use crate::scene::validate::{self as v, Check};
 
 struct TrackSeed<T> {
     check: Check<T>,
@@ -185,173 +184,57 @@ fn track<'de, D: Deserializer<'de>, T: Deserialize<'de> + Copy>(
     .map(Some)
 }
 
-fn finite(v: &Vec3) -> Result<(), String> {
-    if v.is_finite() {
-        Ok(())
-    } else {
-        Err(format!(
-            "({}, {}, {}) is not a finite vector",
-            v.x, v.y, v.z
-        ))
-    }
-}
-
 /// A track of finite points or offsets.
 pub fn points<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(d, finite, false)
+    track(d, v::check_finite_vec3, false)
 }
 
 /// A rotation track (Euler degrees); allows `Slerp`.
 pub fn rotations<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(d, finite, true)
+    track(d, v::check_finite_vec3, true)
 }
 
 /// A track of scales: finite, no zero component.
 pub fn scales<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(
-        d,
-        |v| {
-            if v.is_finite() && v.x != 0.0 && v.y != 0.0 && v.z != 0.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "scale ({}, {}, {}) must be finite with no zero component",
-                    v.x, v.y, v.z
-                ))
-            }
-        },
-        false,
-    )
+    track(d, v::check_scale, false)
 }
 
 /// A track of directions: finite, non-zero length.
 pub fn directions<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(
-        d,
-        |v| {
-            if v.is_finite() && v.length_squared() > 0.0 && v.length_squared().is_finite() {
-                Ok(())
-            } else {
-                Err(format!(
-                    "direction ({}, {}, {}) must be finite and of non-zero length",
-                    v.x, v.y, v.z
-                ))
-            }
-        },
-        false,
-    )
+    track(d, v::check_direction, false)
 }
 
 /// A track of light or emission colours: finite, >= 0.
 pub fn colors<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(
-        d,
-        |v| {
-            if v.is_finite() && v.min_element() >= 0.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "colour ({}, {}, {}) must be finite and non-negative",
-                    v.x, v.y, v.z
-                ))
-            }
-        },
-        false,
-    )
+    track(d, v::check_color, false)
 }
 
 /// A track of material coefficients: each component in [0, 1].
 pub fn coefficients<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(
-        d,
-        |v| {
-            if v.is_finite() && v.min_element() >= 0.0 && v.max_element() <= 1.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "coefficient ({}, {}, {}) is outside [0, 1]",
-                    v.x, v.y, v.z
-                ))
-            }
-        },
-        false,
-    )
+    track(d, v::check_coefficient, false)
 }
 
 /// A track of attenuation coefficients: finite, >= 0.
 pub fn attenuations<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<Vec3>>, D::Error> {
-    track(
-        d,
-        |v| {
-            if v.is_finite() && v.min_element() >= 0.0 {
-                Ok(())
-            } else {
-                Err(format!(
-                    "attenuation ({}, {}, {}) must be finite and non-negative",
-                    v.x, v.y, v.z
-                ))
-            }
-        },
-        false,
-    )
+    track(d, v::check_attenuation, false)
 }
 
 /// A track of finite numbers >= 0.
 pub fn non_negative<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<f32>>, D::Error> {
-    track(
-        d,
-        |v: &f32| {
-            if v.is_finite() && *v >= 0.0 {
-                Ok(())
-            } else {
-                Err(format!("{v} must be a finite number >= 0"))
-            }
-        },
-        false,
-    )
+    track(d, v::check_non_negative, false)
 }
 
 /// A track of finite numbers > 0.
 pub fn positive<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<f32>>, D::Error> {
-    track(
-        d,
-        |v: &f32| {
-            if v.is_finite() && *v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("{v} must be a finite number > 0"))
-            }
-        },
-        false,
-    )
+    track(d, v::check_positive, false)
 }
 
 /// A track of spot half angles in degrees, in (0, 90].
 pub fn half_angles<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<f32>>, D::Error> {
-    track(
-        d,
-        |v: &f32| {
-            if *v > 0.0 && *v <= 90.0 {
-                Ok(())
-            } else {
-                Err(format!("half_angle {v} is outside (0, 90]"))
-            }
-        },
-        false,
-    )
+    track(d, v::check_half_angle, false)
 }
 
 /// A track of vertical fields of view in degrees, in (0, 180).
 pub fn fovs<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Track<f32>>, D::Error> {
-    track(
-        d,
-        |v: &f32| {
-            if *v > 0.0 && *v < 180.0 {
-                Ok(())
-            } else {
-                Err(format!("fov {v} is outside (0, 180)"))
-            }
-        },
-        false,
-    )
+    track(d, v::check_field_of_view, false)
 }

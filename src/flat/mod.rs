@@ -273,7 +273,9 @@ pub fn world_bounds(o: &Object, meshes: &[Arc<MeshAccel>]) -> Aabb {
     out
 }
 
-fn extract_camera(scene: &Scene, settings: &Settings) -> PinholeCamera {
+/// The scene's camera in world space: its eye, target and up moved by the entity's Transform.
+/// (A loaded scene always has exactly one camera; the defaults are never used for one.)
+pub fn world_camera(scene: &Scene) -> Camera {
     let mut camera = Camera {
         eye: Vec3::new(0.0, 0.0, 5.0),
         target: Vec3::ZERO,
@@ -289,6 +291,11 @@ fn extract_camera(scene: &Scene, settings: &Settings) -> PinholeCamera {
             camera.up = m.transform_vector3(c.up);
         }
     }
+    camera
+}
+
+fn extract_camera(scene: &Scene, settings: &Settings) -> PinholeCamera {
+    let camera = world_camera(scene);
     PinholeCamera::new(
         camera.eye.as_dvec3(),
         camera.target.as_dvec3(),

@@ -8,7 +8,7 @@
 pub mod components;
 pub mod file;
 pub mod mesh;
-mod validate;
+pub(crate) mod validate;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};

@@ -1,128 +1,176 @@
 //! Value checks run while a scene file is parsed.
 //!
-//! Each function is a serde `deserialize_with` hook: it reads the value, checks it, and raises a
-//! custom error that ron reports at the value's own line and column. Checking here (rather than
-//! after loading) is what lets every bad number point at itself in the file.
+//! Each rule is one `check_*` function with its message, used in two ways: by the serde
+//! `deserialize_with` hooks below (so ron reports a bad value at its own line and column), and
+//! by the animation tracks, whose keyframe values obey the same rules.
 
 use glam::Vec3;
 use serde::de::{Deserialize, Deserializer, Error};
 
-fn finite3(v: Vec3) -> bool {
-    v.is_finite()
+/// A rule for a value: `Err` holds the message shown to the user.
+pub type Check<T> = fn(&T) -> Result<(), String>;
+
+/// Deserialises a value and applies `check` to it.
+fn checked<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+    check: Check<T>,
+) -> Result<T, D::Error> {
+    let v = T::deserialize(d)?;
+    check(&v).map_err(D::Error::custom)?;
+    Ok(v)
 }
 
 /// An RGB coefficient with every component in [0, 1] (`k_a`, `k_d`, `k_s`, `k_r`, `k_t`).
-pub fn coefficient<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) || v.min_element() < 0.0 || v.max_element() > 1.0 {
-        return Err(D::Error::custom(format!(
-            "coefficient ({}, {}, {}) is outside [0, 1]: material coefficients are fractions of the light reflected, each component between 0 and 1",
-            v.x, v.y, v.z
-        )));
+pub fn check_coefficient(v: &Vec3) -> Result<(), String> {
+    if v.is_finite() && v.min_element() >= 0.0 && v.max_element() <= 1.0 {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "coefficient ({}, {}, {}) is outside [0, 1]: material coefficients are fractions of the light reflected, each component between 0 and 1",
+        v.x, v.y, v.z
+    ))
 }
 
 /// A light or emission colour: finite and non-negative (it may exceed 1).
-pub fn color<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) || v.min_element() < 0.0 {
-        return Err(D::Error::custom(format!(
-            "colour ({}, {}, {}) must be finite and non-negative",
-            v.x, v.y, v.z
-        )));
+pub fn check_color(v: &Vec3) -> Result<(), String> {
+    if v.is_finite() && v.min_element() >= 0.0 {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "colour ({}, {}, {}) must be finite and non-negative",
+        v.x, v.y, v.z
+    ))
 }
 
 /// A finite point or offset.
-pub fn finite_vec3<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) {
-        return Err(D::Error::custom(format!(
-            "({}, {}, {}) is not a finite vector (NaN or infinity)",
-            v.x, v.y, v.z
-        )));
+pub fn check_finite_vec3(v: &Vec3) -> Result<(), String> {
+    if v.is_finite() {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "({}, {}, {}) is not a finite vector (NaN or infinity)",
+        v.x, v.y, v.z
+    ))
 }
 
 /// A direction: finite and not of zero length (it is normalised later).
-pub fn direction<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) || v.length_squared() == 0.0 || !v.length_squared().is_finite() {
-        return Err(D::Error::custom(format!(
-            "direction ({}, {}, {}) must be finite and of non-zero length",
-            v.x, v.y, v.z
-        )));
+pub fn check_direction(v: &Vec3) -> Result<(), String> {
+    let l2 = v.length_squared();
+    if v.is_finite() && l2 > 0.0 && l2.is_finite() {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "direction ({}, {}, {}) must be finite and of non-zero length",
+        v.x, v.y, v.z
+    ))
 }
 
 /// A scale: finite, every component non-zero.
-pub fn scale<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) || v.x == 0.0 || v.y == 0.0 || v.z == 0.0 {
-        return Err(D::Error::custom(format!(
-            "scale ({}, {}, {}) must be finite with no zero component",
-            v.x, v.y, v.z
-        )));
+pub fn check_scale(v: &Vec3) -> Result<(), String> {
+    if v.is_finite() && v.x != 0.0 && v.y != 0.0 && v.z != 0.0 {
+        return Ok(());
     }
-    Ok(v)
-}
-
-/// A finite number >= 0.
-pub fn non_negative<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    let v = f32::deserialize(d)?;
-    if !v.is_finite() || v < 0.0 {
-        return Err(D::Error::custom(format!(
-            "{v} must be a finite number >= 0"
-        )));
-    }
-    Ok(v)
-}
-
-/// A finite number > 0.
-pub fn positive<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    let v = f32::deserialize(d)?;
-    if !v.is_finite() || v <= 0.0 {
-        return Err(D::Error::custom(format!("{v} must be a finite number > 0")));
-    }
-    Ok(v)
+    Err(format!(
+        "scale ({}, {}, {}) must be finite with no zero component",
+        v.x, v.y, v.z
+    ))
 }
 
 /// Point-light attenuation `(constant, linear, quadratic)`: each finite and >= 0.
-pub fn attenuation<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
-    let v = Vec3::deserialize(d)?;
-    if !finite3(v) || v.min_element() < 0.0 {
-        return Err(D::Error::custom(format!(
-            "attenuation ({}, {}, {}) must have finite, non-negative (constant, linear, quadratic) coefficients",
-            v.x, v.y, v.z
-        )));
+pub fn check_attenuation(v: &Vec3) -> Result<(), String> {
+    if v.is_finite() && v.min_element() >= 0.0 {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "attenuation ({}, {}, {}) must have finite, non-negative (constant, linear, quadratic) coefficients",
+        v.x, v.y, v.z
+    ))
+}
+
+/// A finite number >= 0.
+pub fn check_non_negative(v: &f32) -> Result<(), String> {
+    if v.is_finite() && *v >= 0.0 {
+        return Ok(());
+    }
+    Err(format!("{v} must be a finite number >= 0"))
+}
+
+/// A finite number > 0.
+pub fn check_positive(v: &f32) -> Result<(), String> {
+    if v.is_finite() && *v > 0.0 {
+        return Ok(());
+    }
+    Err(format!("{v} must be a finite number > 0"))
 }
 
 /// A spotlight's half opening angle in degrees, in (0, 90].
-pub fn half_angle<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    let v = f32::deserialize(d)?;
-    if !(v > 0.0 && v <= 90.0) {
-        return Err(D::Error::custom(format!(
-            "half_angle {v} is outside (0, 90]: it is the angle in degrees between the spot axis and the cone's mantle"
-        )));
+pub fn check_half_angle(v: &f32) -> Result<(), String> {
+    if *v > 0.0 && *v <= 90.0 {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "half_angle {v} is outside (0, 90]: it is the angle in degrees between the spot axis and the cone's mantle"
+    ))
 }
 
 /// A vertical field of view in degrees, in (0, 180).
-pub fn field_of_view<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
-    let v = f32::deserialize(d)?;
-    if !(v > 0.0 && v < 180.0) {
-        return Err(D::Error::custom(format!(
-            "fov {v} is outside (0, 180): it is the full vertical field of view in degrees"
-        )));
+pub fn check_field_of_view(v: &f32) -> Result<(), String> {
+    if *v > 0.0 && *v < 180.0 {
+        return Ok(());
     }
-    Ok(v)
+    Err(format!(
+        "fov {v} is outside (0, 180): it is the full vertical field of view in degrees"
+    ))
+}
+
+/// Serde hook for [`check_coefficient`].
+pub fn coefficient<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_coefficient)
+}
+
+/// Serde hook for [`check_color`].
+pub fn color<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_color)
+}
+
+/// Serde hook for [`check_finite_vec3`].
+pub fn finite_vec3<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_finite_vec3)
+}
+
+/// Serde hook for [`check_direction`].
+pub fn direction<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_direction)
+}
+
+/// Serde hook for [`check_scale`].
+pub fn scale<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_scale)
+}
+
+/// Serde hook for [`check_non_negative`].
+pub fn non_negative<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    checked(d, check_non_negative)
+}
+
+/// Serde hook for [`check_positive`].
+pub fn positive<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    checked(d, check_positive)
+}
+
+/// Serde hook for [`check_attenuation`].
+pub fn attenuation<'de, D: Deserializer<'de>>(d: D) -> Result<Vec3, D::Error> {
+    checked(d, check_attenuation)
+}
+
+/// Serde hook for [`check_half_angle`].
+pub fn half_angle<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    checked(d, check_half_angle)
+}
+
+/// Serde hook for [`check_field_of_view`].
+pub fn field_of_view<'de, D: Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    checked(d, check_field_of_view)
 }
 
 /// An index of refraction: finite and > 0.

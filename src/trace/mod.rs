@@ -7,7 +7,7 @@
 
 pub mod shapes;
 
-use glam::{Affine3A, Vec3};
+use glam::Vec3;
 
 use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::{FlatScene, Object, ObjectShape};
@@ -56,15 +56,10 @@ fn to_object(object: &Object, ray: &Ray) -> Ray {
         return *ray;
     }
     Ray {
-        origin: transform_point(&object.to_object, ray.origin),
+        origin: object.to_object.transform_point3(ray.origin),
         dir: object.to_object.matrix3.mul_vec3(ray.dir),
         ..*ray
     }
-}
-
-#[inline]
-fn transform_point(m: &Affine3A, p: Vec3) -> Vec3 {
-    m.transform_point3(p)
 }
 
 /// Closest hit of `ray` with one object, within `(t_min, t_max)`.

@@ -89,3 +89,45 @@ pub fn location(file: &str, src: &str, offset: usize) -> String {
         + 1;
     format!("{file}:{line}:{column}")
 }
+
+/// A scene from text (named `test.ron` in messages); panics with the diagnostic on bad input.
+pub fn load_text(src: &str) -> feny::scene::Scene {
+    feny::scene::load_str(Path::new("test.ron"), src.to_string())
+        .unwrap_or_else(|e| panic!("scene should load:\n{}", e.report()))
+}
+
+/// A scene file; panics with the diagnostic on bad input.
+pub fn load_file(path: &Path) -> feny::scene::Scene {
+    feny::scene::load(path).unwrap_or_else(|e| panic!("scene should load:\n{}", e.report()))
+}
+
+/// The flat scene a render of `scene` with `settings` traces (mesh BVHs built here).
+pub fn flatten(
+    scene: &feny::scene::Scene,
+    settings: feny::scene::Settings,
+) -> feny::flat::FlatScene {
+    let meshes = feny::flat::build_meshes(scene);
+    feny::flat::FlatScene::extract(scene, &meshes, settings)
+}
+
+/// The flat scene of scene text, with its own settings.
+pub fn flat_from_str(src: &str) -> feny::flat::FlatScene {
+    let scene = load_text(src);
+    flatten(&scene, scene.settings)
+}
+
+/// Renders a flat scene with the default options.
+pub fn render_film(scene: &feny::flat::FlatScene) -> feny::film::Film {
+    feny::render::render(scene, &feny::render::RenderOptions::default(), None).0
+}
+
+/// Every `*.ron` in `scenes/`, sorted.
+pub fn scene_files() -> Vec<PathBuf> {
+    let mut files: Vec<_> = std::fs::read_dir(repo().join("scenes"))
+        .expect("scenes/ exists")
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "ron"))
+        .collect();
+    files.sort();
+    files
+}
