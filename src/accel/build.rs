@@ -85,17 +85,27 @@ impl BinNode {
     }
 }
 
-/// Half the surface area.
+/// Half the surface area, in f64: boxes the scene validator accepts (coordinates up
+/// to `f32::MAX`) have extents and areas beyond the f32 range, and an infinite cost
+/// would make every split look alike.
 #[inline(always)]
-fn area(lo: f32x4, hi: f32x4) -> f32 {
-    let d = (hi - lo).fast_max(f32x4::ZERO).to_array();
-    d[0] * d[1] + d[1] * d[2] + d[2] * d[0]
+pub(crate) fn area(lo: f32x4, hi: f32x4) -> f64 {
+    let (l, h) = (lo.to_array(), hi.to_array());
+    let d = |a: usize| (h[a] as f64 - l[a] as f64).max(0.0);
+    let (dx, dy, dz) = (d(0), d(1), d(2));
+    dx * dy + dy * dz + dz * dx
+}
+
+/// Centroid of a primitive, halved on both corners so that it cannot overflow.
+#[inline(always)]
+fn centre(p: &PrimRef) -> f32x4 {
+    p.lo * f32x4::splat(0.5) + p.hi * f32x4::splat(0.5)
 }
 
 const INF4: f32x4 = f32x4::splat(f32::INFINITY);
 const NINF4: f32x4 = f32x4::splat(f32::NEG_INFINITY);
 
-/// Bounds and centroid bounds (centroids as `lo + hi`) of a set of primitives.
+/// Bounds and centroid bounds (see [`centre`]) of a set of primitives.
 #[derive(Clone, Copy)]
 struct Info {
     lo: f32x4,
@@ -113,7 +123,7 @@ impl Info {
     };
     #[inline(always)]
     fn grow(&mut self, p: &PrimRef) {
-        let c = p.lo + p.hi;
+        let c = centre(p);
         self.lo = self.lo.fast_min(p.lo);
         self.hi = self.hi.fast_max(p.hi);
         self.clo = self.clo.fast_min(c);
@@ -183,7 +193,7 @@ impl Bins {
     }
 }
 
-/// Bin mapping of the centroids (`lo + hi`, i.e. twice the centre).
+/// Bin mapping of the centroids.
 #[derive(Clone, Copy)]
 struct Mapping {
     clo: f32x4,
@@ -193,24 +203,27 @@ struct Mapping {
 
 impl Mapping {
     fn new(i: &Info, nb: usize) -> Self {
-        let ext = (i.chi - i.clo).to_array();
-        let s = |e: f32| {
+        // extents in f64 (they may exceed f32::MAX); the scale is kept finite, so that
+        // `(c - clo) * scale` is never NaN (an overflowing difference clamps to the top bin)
+        let (lo, hi) = (i.clo.to_array(), i.chi.to_array());
+        let s = |a: usize| {
+            let e = hi[a] as f64 - lo[a] as f64;
             if e > 0.0 {
-                nb as f32 * (1.0 - 1e-6) / e
+                ((nb as f64 * (1.0 - 1e-6) / e) as f32).min(f32::MAX)
             } else {
                 0.0
             }
         };
         Mapping {
             clo: i.clo,
-            scale: f32x4::from([s(ext[0]), s(ext[1]), s(ext[2]), 0.0]),
+            scale: f32x4::from([s(0), s(1), s(2), 0.0]),
             top: f32x4::splat((nb - 1) as f32),
         }
     }
     /// Bin index per axis (lane 3 unused).
     #[inline(always)]
     fn bin(&self, p: &PrimRef) -> [i32; 4] {
-        ((p.lo + p.hi - self.clo) * self.scale)
+        ((centre(p) - self.clo) * self.scale)
             .fast_max(f32x4::ZERO)
             .fast_min(self.top)
             .fast_trunc_int()
@@ -255,14 +268,11 @@ const SMALL_SWEEP: usize = 16;
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
     let n = prims.len();
     let shift = p.block.trailing_zeros();
-    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f32;
+    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
     let mut orders = [[0u8; SMALL_SWEEP]; 3];
-    let mut best = (f32::INFINITY, 0usize, 0usize);
+    let mut best = (f64::INFINITY, 0usize, 0usize);
     for (a, ord) in orders.iter_mut().enumerate() {
-        let key = |i: u8| {
-            let pr = &prims[i as usize];
-            (pr.lo + pr.hi).as_array()[a]
-        };
+        let key = |i: u8| centre(&prims[i as usize]).as_array()[a];
         for i in 0..n {
             ord[i] = i as u8;
         }
@@ -276,7 +286,7 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
             }
             ord[j] = x;
         }
-        let mut rcost = [0f32; SMALL_SWEEP];
+        let mut rcost = [0f64; SMALL_SWEEP];
         let (mut lo, mut hi) = (INF4, NINF4);
         for k in (1..n).rev() {
             let pr = &prims[ord[k] as usize];
@@ -299,13 +309,18 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
     if n <= p.max_leaf {
         let parea = area(inf.lo, inf.hi);
         let sah = if parea > 0.0 {
-            p.trav_cost + p.isect_cost * cost / parea
+            p.trav_cost as f64 + p.isect_cost as f64 * cost / parea
         } else {
-            f32::INFINITY
+            f64::INFINITY
         };
-        if blocks(n) * p.isect_cost <= sah {
+        if blocks(n) * p.isect_cost as f64 <= sah {
             return Split::Leaf;
         }
+    }
+    // no usable split (NaN costs cannot occur for finite boxes, but an empty side
+    // must never be returned: it would become a node without children)
+    if !(cost.is_finite() && 0 < k && k < n) {
+        return median_split(prims, p);
     }
     let mut tp = [prims[0]; SMALL_SWEEP];
     let mut ti = [0u32; SMALL_SWEEP];
@@ -333,7 +348,7 @@ fn split(
     }
     // blocks of `p.block` (a power of two) primitives, without an integer division
     let shift = p.block.trailing_zeros();
-    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f32;
+    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
     if depth >= MAX_SAH_DEPTH {
         return median_split(prims, p);
     }
@@ -360,13 +375,13 @@ fn split(
         bins.reset(nb);
         bin_seq(prims, &m, bins);
     }
-    let mut best = (f32::INFINITY, 0usize, 0usize);
+    let mut best = (f64::INFINITY, 0usize, 0usize);
     for a in 0..3 {
         if scale[a] == 0.0 {
             continue;
         }
         // right-to-left sweep
-        let mut rcost = [0.0f32; MAX_BINS];
+        let mut rcost = [0.0f64; MAX_BINS];
         let mut rlo = INF4;
         let mut rhi = NINF4;
         let mut rn = 0usize;
@@ -397,11 +412,11 @@ fn split(
     }
     if n <= p.max_leaf {
         let parea = area(inf.lo, inf.hi);
-        let leaf = blocks(n) * p.isect_cost;
+        let leaf = blocks(n) * p.isect_cost as f64;
         let sah = if parea > 0.0 {
-            p.trav_cost + p.isect_cost * best.0 / parea
+            p.trav_cost as f64 + p.isect_cost as f64 * best.0 / parea
         } else {
-            f32::INFINITY
+            f64::INFINITY
         };
         if leaf <= sah {
             return Split::Leaf;
@@ -644,10 +659,15 @@ pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
     if root & LEAF_BIT != 0 {
         return (1, leaf_cost(root), 1);
     }
-    let root_area = nodes[root as usize]
-        .bounds()
-        .surface_area()
-        .max(f32::MIN_POSITIVE) as f64;
+    let box_area = |b: &Aabb| {
+        if b.is_empty() {
+            return 0.0;
+        }
+        let lo = f32x4::from([b.min.x, b.min.y, b.min.z, 0.0]);
+        let hi = f32x4::from([b.max.x, b.max.y, b.max.z, 0.0]);
+        area(lo, hi)
+    };
+    let root_area = box_area(&nodes[root as usize].bounds()).max(f64::MIN_POSITIVE);
     let mut max_depth = 0;
     let mut sah = 0.0;
     let mut leaves = 0;
@@ -661,7 +681,7 @@ pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
             if c == EMPTY {
                 continue;
             }
-            let ca = n.child_box(k).surface_area() as f64;
+            let ca = box_area(&n.child_box(k));
             if c & LEAF_BIT != 0 {
                 leaves += 1;
                 sah += leaf_cost(c) * ca / root_area;
