@@ -4,6 +4,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
+use feny::accel::Kernel;
 use feny::error::{Error, Result};
 use feny::scene;
 use feny::throughput::{self, BenchCamera, BenchOptions};
@@ -48,6 +49,18 @@ pub struct BenchArgs {
     /// instead of tile by tile in trace order. Same rays; only their memory layout differs.
     #[arg(long)]
     pub pixel_order_rays: bool,
+    /// Traversal kernels: `sse2` or `avx2` (default: the best this CPU runs). Every kernel
+    /// gives the same hits; this is for measuring them.
+    #[arg(long)]
+    pub kernel: Option<String>,
+}
+
+fn kernel_names(kernels: &[Kernel]) -> String {
+    kernels
+        .iter()
+        .map(|k| k.name())
+        .collect::<Vec<_>>()
+        .join(", ")
 }
 
 fn parse_vec3(s: &str) -> std::result::Result<DVec3, String> {
@@ -99,7 +112,27 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     {
         return Err(Error::Usage("--eye and --target are the same point".into()));
     }
+    let kernel = match &args.kernel {
+        None => None,
+        Some(name) => match Kernel::from_name(name) {
+            Some(k) if k.is_supported() => Some(k),
+            Some(k) => {
+                return Err(Error::Usage(format!(
+                    "--kernel {}: this CPU cannot run it (supported: {})",
+                    k.name(),
+                    kernel_names(&Kernel::supported())
+                )));
+            }
+            None => {
+                return Err(Error::Usage(format!(
+                    "--kernel `{name}`: expected one of {}",
+                    kernel_names(&Kernel::ALL)
+                )));
+            }
+        },
+    };
     let options = BenchOptions {
+        kernel,
         repeat: args.repeat.max(1),
         threads: args.threads,
         build_repeat: args.build_repeat.max(1),

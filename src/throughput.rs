@@ -13,7 +13,7 @@ use std::time::Instant;
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::accel::{BvhStats, HitPacket, PACKET_LANES, Ray, RayPacket, TriangleBvh};
+use crate::accel::{BvhStats, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
 
 /// A pinhole camera as in `shared/spec/camera-and-bench-rays.md`.
 #[derive(Clone, Debug, PartialEq)]
@@ -96,6 +96,8 @@ pub struct BenchOptions {
     /// (`true`, the default), or in pixel order as the Embree harness does (`false`).
     /// Only the memory layout of the untimed ray generation differs.
     pub tile_major_rays: bool,
+    /// Traversal kernels (`None`: the CPU's best, [`Kernel::detected`]).
+    pub kernel: Option<Kernel>,
 }
 
 impl Default for BenchOptions {
@@ -109,6 +111,7 @@ impl Default for BenchOptions {
                 .map(String::from)
                 .to_vec(),
             tile_major_rays: true,
+            kernel: None,
         }
     }
 }
@@ -150,6 +153,8 @@ pub struct BenchReport {
     pub repeat: usize,
     /// Whether the directions were stored tile-major (see [`BenchOptions`]).
     pub tile_major_rays: bool,
+    /// Kernels the rays were traced with.
+    pub kernel: Kernel,
     /// Fastest build, ms.
     pub build_ms: f64,
     /// Median build, ms.
@@ -185,8 +190,12 @@ impl BenchReport {
         );
         let _ = writeln!(
             s,
-            "config tracer=feny threads={} repeat={} triangles={} tile_major_rays={}",
-            self.threads, self.repeat, self.triangles, self.tile_major_rays
+            "config tracer=feny threads={} repeat={} triangles={} tile_major_rays={} kernel={}",
+            self.threads,
+            self.repeat,
+            self.triangles,
+            self.tile_major_rays,
+            self.kernel.name()
         );
         let st = &self.stats;
         let _ = writeln!(
@@ -491,6 +500,10 @@ fn run_in_pool(
     }
     let build_ms = builds.iter().cloned().fold(f64::INFINITY, f64::min);
     let build_ms_median = median(&mut builds);
+    if let Some(k) = options.kernel {
+        // unsupported kernels are refused by the caller; the detected one stays otherwise
+        bvh.set_kernel(k);
+    }
 
     let tile = options.tile.max(2) & !1;
     let tiles = Tiles::new(camera.width, camera.height, tile);
@@ -617,6 +630,7 @@ fn run_in_pool(
         threads,
         repeat: options.repeat.max(1),
         tile_major_rays: options.tile_major_rays,
+        kernel: bvh.kernel(),
         build_ms,
         build_ms_median,
         stats: bvh.stats(),

@@ -3,8 +3,9 @@
 use std::time::Instant;
 
 use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
+use super::isa::{Isa, Kernel, Sse2};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of};
-use super::traverse::{PacketRays, octant_groups, traverse, traverse_packet};
+use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::{Aabb, BvhStats, PACKET_LANES, Ray, RayPacket};
 
 /// Generic 8-wide BVH over items given by their boxes (one item per leaf, so every
@@ -18,6 +19,7 @@ pub struct Bvh {
     root: u32,
     items: usize,
     stats: BvhStats,
+    kernel: Kernel,
 }
 
 impl Bvh {
@@ -60,7 +62,23 @@ impl Bvh {
             root,
             items: boxes.len(),
             stats,
+            kernel: Kernel::detected(),
         }
+    }
+
+    /// The kernels the queries run on ([`Kernel::detected`] after the build).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Runs the queries on `kernel` (bit-identical results on every kernel). Returns
+    /// `false` and keeps the current one when this CPU cannot run `kernel`.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
+        let ok = kernel.is_supported();
+        if ok {
+            self.kernel = kernel;
+        }
+        ok
     }
 
     /// Updates the node boxes for moved items (same item count and order as the
@@ -114,11 +132,35 @@ impl Bvh {
     /// Closest-hit traversal: `leaf(item, ray)` tests the item, shrinks `ray.t_max` on
     /// a hit and returns `true` if it hit. Boxes are culled against `ray.t_max`
     /// (nearest boxes first). Returns `true` if any leaf call returned `true`.
-    pub fn intersect<F: FnMut(u32, &mut Ray) -> bool>(&self, ray: &mut Ray, mut leaf: F) -> bool {
+    pub fn intersect<F: FnMut(u32, &mut Ray) -> bool>(&self, ray: &mut Ray, leaf: F) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
+            return unsafe { self.intersect_avx2(ray, leaf) };
+        }
+        self.intersect_with::<Sse2, F>(ray, leaf)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_avx2<F: FnMut(u32, &mut Ray) -> bool>(
+        &self,
+        ray: &mut Ray,
+        leaf: F,
+    ) -> bool {
+        self.intersect_with::<super::isa::Avx2, F>(ray, leaf)
+    }
+
+    #[inline(always)]
+    fn intersect_with<I: Isa, F: FnMut(u32, &mut Ray) -> bool>(
+        &self,
+        ray: &mut Ray,
+        mut leaf: F,
+    ) -> bool {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse::<true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
+        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
             if leaf(r & !LEAF_BIT, ray) {
                 hit = true;
                 *c = cull_of(ray.t_max);
@@ -129,11 +171,27 @@ impl Bvh {
     }
 
     /// Any-hit traversal: stops at the first `leaf(item, ray)` returning `true`.
-    pub fn occluded<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, mut leaf: F) -> bool {
+    pub fn occluded<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, leaf: F) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.occluded_avx2(ray, leaf) };
+        }
+        self.occluded_with::<Sse2, F>(ray, leaf)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_avx2<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, leaf: F) -> bool {
+        self.occluded_with::<super::isa::Avx2, F>(ray, leaf)
+    }
+
+    #[inline(always)]
+    fn occluded_with<I: Isa, F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, mut leaf: F) -> bool {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse::<false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
+        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
             hit = leaf(r & !LEAF_BIT, ray);
             hit
         });
@@ -147,6 +205,30 @@ impl Bvh {
     pub fn intersect_packet<F: FnMut(u32, &mut RayPacket, u8)>(
         &self,
         rays: &mut RayPacket,
+        leaf: F,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.intersect_packet_avx2(rays, leaf) };
+        }
+        self.intersect_packet_with::<Sse2, F>(rays, leaf)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_packet_avx2<F: FnMut(u32, &mut RayPacket, u8)>(
+        &self,
+        rays: &mut RayPacket,
+        leaf: F,
+    ) {
+        self.intersect_packet_with::<super::isa::Avx2, F>(rays, leaf)
+    }
+
+    #[inline(always)]
+    fn intersect_packet_with<I: Isa, F: FnMut(u32, &mut RayPacket, u8)>(
+        &self,
+        rays: &mut RayPacket,
         mut leaf: F,
     ) {
         let active = rays.active as u32;
@@ -156,7 +238,7 @@ impl Bvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet::<true, _>(
+            traverse_packet_with::<I, true, _>(
                 &self.nodes,
                 self.root,
                 &pr,

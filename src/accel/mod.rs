@@ -33,6 +33,7 @@
 mod brute_impl;
 mod build;
 mod bvh;
+mod isa;
 mod node;
 mod traverse;
 mod tri_bvh;
@@ -41,6 +42,7 @@ mod triangle;
 use glam::Vec3;
 
 pub use bvh::Bvh;
+pub use isa::Kernel;
 pub use tri_bvh::TriangleBvh;
 pub use triangle::{intersect_triangle, is_valid_triangle};
 

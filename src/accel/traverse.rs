@@ -10,7 +10,8 @@ use std::mem::MaybeUninit;
 use wide::{f32x4, f32x8};
 
 use super::build::STACK_SIZE;
-use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::isa::{Isa, Sse2};
+use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH};
 use super::{PACKET_LANES, RayPacket};
 
 /// Fixed-capacity traversal stack that costs nothing to create (no zeroing of the
@@ -69,10 +70,23 @@ fn prefetch(nodes: &[Node], r: u32) {
 /// Lanes at or below which a packet continues as single rays.
 pub(crate) const SWITCH_LANES: u32 = 2;
 
-/// Single-ray traversal from `start`. `leaf(ref, &mut cull)` tests a leaf, may lower
-/// `cull` (the culling distance) and returns `true` to stop the traversal.
+/// [`traverse_with`] on the portable kernels.
 #[inline(always)]
+#[allow(dead_code)] // kept for callers outside the dispatched queries
 pub(crate) fn traverse<const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
+    nodes: &[Node],
+    start: u32,
+    nr: &NodeRay,
+    cull: &mut f32,
+    leaf: L,
+) {
+    traverse_with::<Sse2, ORDERED, L>(nodes, start, nr, cull, leaf)
+}
+
+/// Single-ray traversal from `start` with the kernels `I`. `leaf(ref, &mut cull)` tests a
+/// leaf, may lower `cull` (the culling distance) and returns `true` to stop the traversal.
+#[inline(always)]
+pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
     start: u32,
     nr: &NodeRay,
@@ -84,19 +98,19 @@ pub(crate) fn traverse<const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
     }
     // one copy of the loop per ray octant (near/far planes known at compile time)
     match nr.octant {
-        0 => traverse_oct::<0, ORDERED, L>(nodes, start, nr, cull, leaf),
-        1 => traverse_oct::<1, ORDERED, L>(nodes, start, nr, cull, leaf),
-        2 => traverse_oct::<2, ORDERED, L>(nodes, start, nr, cull, leaf),
-        3 => traverse_oct::<3, ORDERED, L>(nodes, start, nr, cull, leaf),
-        4 => traverse_oct::<4, ORDERED, L>(nodes, start, nr, cull, leaf),
-        5 => traverse_oct::<5, ORDERED, L>(nodes, start, nr, cull, leaf),
-        6 => traverse_oct::<6, ORDERED, L>(nodes, start, nr, cull, leaf),
-        _ => traverse_oct::<7, ORDERED, L>(nodes, start, nr, cull, leaf),
+        0 => traverse_oct::<I, 0, ORDERED, L>(nodes, start, nr, cull, leaf),
+        1 => traverse_oct::<I, 1, ORDERED, L>(nodes, start, nr, cull, leaf),
+        2 => traverse_oct::<I, 2, ORDERED, L>(nodes, start, nr, cull, leaf),
+        3 => traverse_oct::<I, 3, ORDERED, L>(nodes, start, nr, cull, leaf),
+        4 => traverse_oct::<I, 4, ORDERED, L>(nodes, start, nr, cull, leaf),
+        5 => traverse_oct::<I, 5, ORDERED, L>(nodes, start, nr, cull, leaf),
+        6 => traverse_oct::<I, 6, ORDERED, L>(nodes, start, nr, cull, leaf),
+        _ => traverse_oct::<I, 7, ORDERED, L>(nodes, start, nr, cull, leaf),
     }
 }
 
 #[inline(always)]
-fn traverse_oct<const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
+fn traverse_oct<I: Isa, const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
     start: u32,
     nr: &NodeRay,
@@ -115,7 +129,7 @@ fn traverse_oct<const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> 
                 break;
             }
             let node = &nodes[cur as usize];
-            let (mask, tn) = nr.hit_oct::<OCT>(node, *cull);
+            let (mask, tn) = I::node_hit::<OCT>(nr, node, *cull);
             if mask == 0 {
                 break;
             }
@@ -125,7 +139,6 @@ fn traverse_oct<const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> 
                 cur = node.child[i0];
                 continue;
             }
-            let tn = flat(tn);
             if !ORDERED {
                 // front to back along the node's axis: slots are in tree order
                 if (OCT >> node.axis) & 1 == 0 {
@@ -356,7 +369,7 @@ impl PacketRays {
 
 /// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back).
 #[inline(always)]
-fn single_lanes<L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
+fn single_lanes<I: Isa, L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
     nodes: &[Node],
     start: u32,
     pr: &PacketRays,
@@ -370,7 +383,7 @@ fn single_lanes<L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
         m &= m - 1;
         let mut c = cull[l];
         let nr = pr.single(l);
-        traverse::<true, _>(nodes, start, &nr, &mut c, |r, c| {
+        traverse_with::<I, true, _>(nodes, start, &nr, &mut c, |r, c| {
             let saved = cull[l];
             cull[l] = *c;
             leaf(r, 1 << l, cull);
@@ -395,7 +408,25 @@ fn single_lanes<L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
 /// live the rest of the traversal continues per lane. Incoherent groups are traced
 /// per lane.
 #[inline(always)]
+#[allow(dead_code)] // kept for callers outside the dispatched queries
 pub(crate) fn traverse_packet<
+    const LANE_TEST: bool,
+    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
+>(
+    nodes: &[Node],
+    root: u32,
+    pr: &PacketRays,
+    lanes: u32,
+    cull: &mut [f32; PACKET_LANES],
+    leaf: L,
+) {
+    traverse_packet_with::<Sse2, LANE_TEST, L>(nodes, root, pr, lanes, cull, leaf)
+}
+
+/// [`traverse_packet`] with the kernels `I`.
+#[inline(always)]
+pub(crate) fn traverse_packet_with<
+    I: Isa,
     const LANE_TEST: bool,
     L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
 >(
@@ -410,7 +441,7 @@ pub(crate) fn traverse_packet<
         return;
     }
     let Some(fr) = &pr.frustum else {
-        single_lanes(nodes, root, pr, lanes, cull, &mut leaf);
+        single_lanes::<I, L>(nodes, root, pr, lanes, cull, &mut leaf);
         return;
     };
     let mut alive = lanes;
@@ -442,7 +473,7 @@ pub(crate) fn traverse_packet<
                     while let Some((r, t, lm)) = stack.pop() {
                         let lm = lm & alive;
                         if lm != 0 && t <= cmax {
-                            single_lanes(nodes, r, pr, lm, cull, &mut leaf);
+                            single_lanes::<I, L>(nodes, r, pr, lm, cull, &mut leaf);
                         }
                     }
                     return;
@@ -450,11 +481,10 @@ pub(crate) fn traverse_packet<
                 break;
             }
             let node = &nodes[cur as usize];
-            let (fm, tn) = fr.hit(node, cmax);
+            let (fm, tn) = I::frustum_hit(fr, node, cmax);
             if fm == 0 {
                 break;
             }
-            let tn = flat(tn);
             let mut c = [(0f32, 0u32, 0u32); WIDTH];
             let mut k = 0;
             let mut m = fm;
@@ -463,7 +493,7 @@ pub(crate) fn traverse_packet<
                 m &= m - 1;
                 let child = node.child[i];
                 let lm = if LANE_TEST && child & LEAF_BIT != 0 {
-                    let lm = pr.r8.hit1(node, i, cull8).0 & alive;
+                    let lm = I::lanes_hit(&pr.r8, node, i, cull8) & alive;
                     if lm == 0 {
                         continue;
                     }

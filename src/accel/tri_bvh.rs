@@ -7,9 +7,10 @@ use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
+use super::isa::{Isa, Kernel, Sse2};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
-use super::traverse::{PacketRays, octant_groups, traverse, traverse_packet};
-use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4, woop8};
+use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
+use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, BvhStats, Hit, HitPacket, PACKET_LANES, Ray, RayPacket};
 
 /// Bottom-level structure over one triangle mesh: an 8-wide BVH (256-byte nodes) whose
@@ -25,6 +26,7 @@ pub struct TriangleBvh {
     bounds: Aabb,
     tri_count: usize,
     stats: BvhStats,
+    kernel: Kernel,
 }
 
 /// Closest-hit state of one ray.
@@ -164,7 +166,7 @@ fn accept(best: &mut Closest, t: f32, prim: u32, v: f32, w: f32, det: f32) {
 
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
 #[inline(always)]
-fn leaf_closest_packet(
+fn leaf_closest_packet<I: Isa>(
     b: &TriBlock,
     pw: &mut PacketWoop,
     rays: &RayPacket,
@@ -182,7 +184,7 @@ fn leaf_closest_packet(
                 if prim == u32::MAX {
                     break;
                 }
-                let (ok, t, v, w, det) = woop8(w8, &rel, j);
+                let (ok, t, v, w, det) = I::woop8(w8, &rel, j);
                 if ok == 0 {
                     continue;
                 }
@@ -217,7 +219,7 @@ fn leaf_closest_packet(
 
 /// Any-hit test of a leaf block for the packet lanes `lanes`; returns the lanes hit.
 #[inline(always)]
-fn leaf_any_packet(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, lanes: u32) -> u32 {
+fn leaf_any_packet<I: Isa>(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, lanes: u32) -> u32 {
     let mut hit = 0;
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
@@ -228,7 +230,7 @@ fn leaf_any_packet(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, lanes: u
                 if b.prim[j] == u32::MAX {
                     break;
                 }
-                let (ok, t, _, _, _) = woop8(w8, &rel, j);
+                let (ok, t, _, _, _) = I::woop8(w8, &rel, j);
                 hit |= ok & lanes & (t.simd_gt(tmin) & t.simd_lt(tmax)).to_bitmask();
                 if hit == lanes {
                     break;
@@ -335,7 +337,23 @@ impl TriangleBvh {
             bounds,
             tri_count: triangles.len(),
             stats,
+            kernel: Kernel::detected(),
         }
+    }
+
+    /// The kernels the queries run on ([`Kernel::detected`] after the build).
+    pub fn kernel(&self) -> Kernel {
+        self.kernel
+    }
+
+    /// Runs the queries on `kernel` (every kernel gives bit-identical results). Returns
+    /// `false` and keeps the current one when this CPU cannot run `kernel`.
+    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
+        let ok = kernel.is_supported();
+        if ok {
+            self.kernel = kernel;
+        }
+        ok
     }
 
     /// Bounds of the triangles in the tree.
@@ -360,13 +378,13 @@ impl TriangleBvh {
         self.blocks.get(first..first + n).unwrap_or(&[])
     }
 
-    /// Closest hit with `t` in `(t_min, t_max)`; among equal `t` the smallest `prim`.
-    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+    #[inline(always)]
+    fn intersect_with<I: Isa>(&self, ray: &Ray) -> Option<Hit> {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut wr = None;
         let mut best = Closest::new(ray.t_max);
         let mut cull = cull_of(ray.t_max);
-        traverse::<true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
+        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
             let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
             for b in self.leaf(r) {
                 *c = leaf_closest(b, wr, ray.t_min, &mut best);
@@ -376,13 +394,13 @@ impl TriangleBvh {
         best.hit()
     }
 
-    /// True when some triangle is hit with `t` in `(t_min, t_max)`.
-    pub fn occluded(&self, ray: &Ray) -> bool {
+    #[inline(always)]
+    fn occluded_with<I: Isa>(&self, ray: &Ray) -> bool {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut wr = None;
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse::<false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
+        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
             let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
             hit = self
                 .leaf(r)
@@ -393,9 +411,8 @@ impl TriangleBvh {
         hit
     }
 
-    /// Closest hits of the active lanes of `rays` (bit-identical to [`Self::intersect`]
-    /// per lane). Inactive lanes of `hits` are left unchanged.
-    pub fn intersect_packet(&self, rays: &RayPacket, hits: &mut HitPacket) {
+    #[inline(always)]
+    fn intersect_packet_with<I: Isa>(&self, rays: &RayPacket, hits: &mut HitPacket) {
         let active = rays.active as u32;
         if active == 0 {
             return;
@@ -406,7 +423,7 @@ impl TriangleBvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet::<false, _>(
+            traverse_packet_with::<I, false, _>(
                 &self.nodes,
                 self.root,
                 &pr,
@@ -415,7 +432,7 @@ impl TriangleBvh {
                 |r, lanes, cull| {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     for b in self.leaf(r) {
-                        leaf_closest_packet(b, pw, rays, lanes, &mut best, cull);
+                        leaf_closest_packet::<I>(b, pw, rays, lanes, &mut best, cull);
                     }
                 },
             );
@@ -439,9 +456,8 @@ impl TriangleBvh {
         }
     }
 
-    /// Occlusion of the active lanes: bit `l` set = lane `l` hits something in
-    /// `(t_min, t_max)`.
-    pub fn occluded_packet(&self, rays: &RayPacket) -> u8 {
+    #[inline(always)]
+    fn occluded_packet_with<I: Isa>(&self, rays: &RayPacket) -> u8 {
         let active = rays.active as u32;
         if active == 0 {
             return 0;
@@ -451,7 +467,7 @@ impl TriangleBvh {
         let mut result = 0u32;
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet::<false, _>(
+            traverse_packet_with::<I, false, _>(
                 &self.nodes,
                 self.root,
                 &pr,
@@ -461,7 +477,7 @@ impl TriangleBvh {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     let mut m = 0;
                     for b in self.leaf(r) {
-                        m |= leaf_any_packet(b, pw, rays, lanes & !m);
+                        m |= leaf_any_packet::<I>(b, pw, rays, lanes & !m);
                         if m == lanes {
                             break;
                         }
@@ -476,5 +492,71 @@ impl TriangleBvh {
             );
         }
         result as u8
+    }
+
+    /// Closest hit with `t` in `(t_min, t_max)`; among equal `t` the smallest `prim`.
+    pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
+            return unsafe { self.intersect_avx2(ray) };
+        }
+        self.intersect_with::<Sse2>(ray)
+    }
+
+    /// True when some triangle is hit with `t` in `(t_min, t_max)`.
+    pub fn occluded(&self, ray: &Ray) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.occluded_avx2(ray) };
+        }
+        self.occluded_with::<Sse2>(ray)
+    }
+
+    /// Closest hits of the active lanes of `rays` (bit-identical to [`Self::intersect`]
+    /// per lane). Inactive lanes of `hits` are left unchanged.
+    pub fn intersect_packet(&self, rays: &RayPacket, hits: &mut HitPacket) {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.intersect_packet_avx2(rays, hits) };
+        }
+        self.intersect_packet_with::<Sse2>(rays, hits)
+    }
+
+    /// Occlusion of the active lanes: bit `l` set = lane `l` hits something in
+    /// `(t_min, t_max)`.
+    pub fn occluded_packet(&self, rays: &RayPacket) -> u8 {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect`.
+            return unsafe { self.occluded_packet_avx2(rays) };
+        }
+        self.occluded_packet_with::<Sse2>(rays)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_avx2(&self, ray: &Ray) -> Option<Hit> {
+        self.intersect_with::<super::isa::Avx2>(ray)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
+        self.occluded_with::<super::isa::Avx2>(ray)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn intersect_packet_avx2(&self, rays: &RayPacket, hits: &mut HitPacket) {
+        self.intersect_packet_with::<super::isa::Avx2>(rays, hits)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn occluded_packet_avx2(&self, rays: &RayPacket) -> u8 {
+        self.occluded_packet_with::<super::isa::Avx2>(rays)
     }
 }

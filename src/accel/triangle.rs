@@ -51,7 +51,7 @@ impl WoopRay {
 /// Recomputes the three edge functions in double precision (paper, fig. 6).
 #[inline(never)]
 #[cold]
-fn uvw_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, f32, f32) {
+pub(crate) fn uvw_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (f32, f32, f32) {
     let (ax, ay, bx, by, cx, cy) = (
         ax as f64, ay as f64, bx as f64, by as f64, cx as f64, cy as f64,
     );

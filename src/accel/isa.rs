@@ -1,0 +1,358 @@
+//! Kernels chosen at run time for the CPU they run on.
+//!
+//! The traversal loops are written once, generic over an [`Isa`] that supplies the hot
+//! 8-wide operations (child box tests, frustum test, 8-lane triangle test). [`Sse2`] is the
+//! portable baseline (`wide`'s 4-lane code, two halves per 8 lanes); [`Avx2`] does the same
+//! operations with 256-bit AVX registers. Each public query has an
+//! `#[target_feature(enable = "avx2,fma")]` copy into which the generic loop is inlined, and
+//! the structure's [`Kernel`] (the CPU's best, detected once per process) picks the copy.
+//!
+//! Bit-identity: both kernels perform the same IEEE f32 operations in the same order and
+//! use no fused multiply-add (FMA is enabled for the code generator only; Rust never
+//! contracts `a * b + c` on its own), and SSE and AVX `min`/`max`/compare instructions agree
+//! lane by lane, NaN included. So every path gives the same hits, `t` and primitive ids.
+//!
+//! AVX-512: this crate has no AVX-512 path (the development machine has no AVX-512 to test
+//! one on); a third `Kernel` variant and `Isa` impl would slot in beside `Avx2`.
+
+use std::sync::OnceLock;
+
+use wide::{f32x4, f32x8};
+
+use super::node::{Frustum, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::triangle::{WoopRay8, woop8};
+
+/// A set of traversal kernels. [`Kernel::detected`] is the fastest the CPU supports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Kernel {
+    /// Portable baseline: SSE2 (4 lanes, 8-wide work in two halves).
+    Sse2,
+    /// AVX2 (+FMA enabled for code generation, fused operations not used): 8 lanes.
+    Avx2,
+}
+
+impl Kernel {
+    /// Every kernel, baseline first.
+    pub const ALL: [Kernel; 2] = [Kernel::Sse2, Kernel::Avx2];
+
+    /// The fastest kernel this CPU runs (detected on first use, then cached).
+    pub fn detected() -> Kernel {
+        static DETECTED: OnceLock<Kernel> = OnceLock::new();
+        *DETECTED.get_or_init(|| {
+            if Kernel::Avx2.is_supported() {
+                Kernel::Avx2
+            } else {
+                Kernel::Sse2
+            }
+        })
+    }
+
+    /// Whether this CPU can run the kernel.
+    pub fn is_supported(self) -> bool {
+        match self {
+            Kernel::Sse2 => true,
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx2 => {
+                std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            Kernel::Avx2 => false,
+        }
+    }
+
+    /// The kernels this CPU runs, baseline first.
+    pub fn supported() -> Vec<Kernel> {
+        Kernel::ALL
+            .into_iter()
+            .filter(|k| k.is_supported())
+            .collect()
+    }
+
+    /// Lower-case name (`sse2`, `avx2`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Sse2 => "sse2",
+            Kernel::Avx2 => "avx2",
+        }
+    }
+
+    /// The kernel of a name given by [`Kernel::name`].
+    pub fn from_name(name: &str) -> Option<Kernel> {
+        Kernel::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+/// The hot 8-wide operations of the traversal loops.
+pub(crate) trait Isa {
+    /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
+    /// planes fixed for octant `OCT`: the hit mask and the entry distances.
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
+    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
+    fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
+    /// 8-lane triangle test (see [`woop8`]).
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8);
+}
+
+/// The portable kernels.
+pub(crate) struct Sse2;
+
+impl Isa for Sse2 {
+    #[inline(always)]
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        let (mask, t) = nr.hit_oct::<OCT>(n, cull);
+        (mask, flat(t))
+    }
+    #[inline(always)]
+    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        let (mask, t) = fr.hit(n, cull);
+        (mask, flat(t))
+    }
+    #[inline(always)]
+    fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        r8.hit1(n, i, cull).0
+    }
+    #[inline(always)]
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        woop8(r, rel, j)
+    }
+}
+
+/// The AVX2 kernels. Only ever instantiated inside `#[target_feature(enable = "avx2,fma")]`
+/// functions, which are only called when [`Kernel::Avx2`] is supported.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl Isa for Avx2 {
+    #[inline(always)]
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        // SAFETY: see the type's comment (AVX2 is present whenever this runs).
+        unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
+    }
+    #[inline(always)]
+    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        // SAFETY: as above.
+        unsafe { avx2::frustum_hit(fr, n, cull) }
+    }
+    #[inline(always)]
+    fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        // SAFETY: as above.
+        unsafe { avx2::lanes_hit(r8, n, i, cull) }
+    }
+    #[inline(always)]
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        // SAFETY: as above.
+        unsafe { avx2::woop8(r, rel, j) }
+    }
+}
+
+/// AVX versions of the kernels of `node.rs` and `triangle.rs`, operation for operation
+/// (same order, same operands: `max(a, b)` here is `a.fast_max(b)` there).
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use std::arch::x86_64::*;
+
+    use wide::{f32x4, f32x8};
+
+    use super::super::node::{FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH};
+    use super::super::triangle::{WoopRay8, uvw_f64};
+
+    /// Loads 8 floats (any alignment).
+    #[inline(always)]
+    unsafe fn ld(v: &[f32; 8]) -> __m256 {
+        unsafe { _mm256_loadu_ps(v.as_ptr()) }
+    }
+
+    /// Broadcasts lane 0 of a splat `f32x4`.
+    #[inline(always)]
+    unsafe fn splat_of(v: &f32x4) -> __m256 {
+        unsafe { _mm256_broadcast_ss(&v.as_array()[0]) }
+    }
+
+    /// Plane `k` of the node's 8 child boxes.
+    #[inline(always)]
+    unsafe fn plane(n: &Node, k: usize) -> __m256 {
+        // `[f32x4; 2]` is 8 consecutive floats
+        unsafe { _mm256_loadu_ps(n.planes[k].as_ptr() as *const f32) }
+    }
+
+    #[inline(always)]
+    unsafe fn store(v: __m256) -> [f32; 8] {
+        let mut out = [0f32; 8];
+        unsafe { _mm256_storeu_ps(out.as_mut_ptr(), v) };
+        out
+    }
+
+    #[inline(always)]
+    unsafe fn to_f32x8(v: __m256) -> f32x8 {
+        f32x8::from(unsafe { store(v) })
+    }
+
+    // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
+    // single call where a closure of theirs (compiled without AVX) uses it
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn node_hit<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [f32; WIDTH]) {
+        let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
+        let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
+        unsafe {
+            let (ox, oy, oz) = (splat_of(&nr.o[0]), splat_of(&nr.o[1]), splat_of(&nr.o[2]));
+            let t = |k: usize, o: __m256, inv: &f32x4| {
+                _mm256_mul_ps(_mm256_sub_ps(plane(n, k), o), splat_of(inv))
+            };
+            let tx0 = t(near(0), ox, &nr.inv[0]);
+            let ty0 = t(near(1), oy, &nr.inv[1]);
+            let tz0 = t(near(2), oz, &nr.inv[2]);
+            let tx1 = t(far(0), ox, &nr.inv_far[0]);
+            let ty1 = t(far(1), oy, &nr.inv_far[1]);
+            let tz1 = t(far(2), oz, &nr.inv_far[2]);
+            let tnear = _mm256_max_ps(
+                tx0,
+                _mm256_max_ps(ty0, _mm256_max_ps(tz0, splat_of(&nr.tmin))),
+            );
+            let tfar = _mm256_min_ps(
+                tx1,
+                _mm256_min_ps(ty1, _mm256_min_ps(tz1, _mm256_set1_ps(cull))),
+            );
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
+            (mask, store(tnear))
+        }
+    }
+
+    // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
+    // single call where a closure of theirs (compiled without AVX) uses it
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        unsafe {
+            let mut tnear = splat_of(&fr.tmin);
+            let mut tfar = _mm256_set1_ps(f32::INFINITY);
+            for a in 0..3 {
+                let xn = _mm256_sub_ps(plane(n, fr.near[a]), splat_of(&fr.o_near[a]));
+                let xf = _mm256_sub_ps(plane(n, fr.far[a]), splat_of(&fr.o_far[a]));
+                let (imin, imax) = (splat_of(&fr.imin[a]), splat_of(&fr.imax[a]));
+                let lo = _mm256_min_ps(_mm256_mul_ps(xn, imin), _mm256_mul_ps(xn, imax));
+                let hi = _mm256_max_ps(_mm256_mul_ps(xf, imin), _mm256_mul_ps(xf, imax));
+                tnear = _mm256_max_ps(lo, tnear);
+                tfar = _mm256_min_ps(hi, tfar);
+            }
+            let tfar = _mm256_min_ps(
+                _mm256_mul_ps(tfar, _mm256_set1_ps(FAR_SCALE)),
+                _mm256_set1_ps(cull),
+            );
+            let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
+            (mask, store(tnear))
+        }
+    }
+
+    // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
+    // single call where a closure of theirs (compiled without AVX) uses it
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        unsafe {
+            let p = |k: usize| _mm256_set1_ps(n.plane(k, i));
+            let t = |k: usize, o: &f32x8, inv: &f32x8| {
+                _mm256_mul_ps(_mm256_sub_ps(p(k), ld(o.as_array())), ld(inv.as_array()))
+            };
+            let tx0 = t(r8.near[0], &r8.o[0], &r8.inv[0]);
+            let ty0 = t(r8.near[1], &r8.o[1], &r8.inv[1]);
+            let tz0 = t(r8.near[2], &r8.o[2], &r8.inv[2]);
+            let tx1 = t(r8.far[0], &r8.o[0], &r8.inv_far[0]);
+            let ty1 = t(r8.far[1], &r8.o[1], &r8.inv_far[1]);
+            let tz1 = t(r8.far[2], &r8.o[2], &r8.inv_far[2]);
+            let tnear = _mm256_max_ps(
+                tx0,
+                _mm256_max_ps(ty0, _mm256_max_ps(tz0, ld(r8.tmin.as_array()))),
+            );
+            let tfar = _mm256_min_ps(
+                tx1,
+                _mm256_min_ps(ty1, _mm256_min_ps(tz1, ld(cull.as_array()))),
+            );
+            _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32
+        }
+    }
+
+    // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
+    // single call where a closure of theirs (compiled without AVX) uses it
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn woop8(
+        r: &WoopRay8,
+        rel: &[f32x4; 9],
+        j: usize,
+    ) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        unsafe {
+            let s = |c: usize| _mm256_set1_ps(rel[c].as_array()[j]);
+            let (sx, sy, sz) = (
+                ld(r.sx.as_array()),
+                ld(r.sy.as_array()),
+                ld(r.sz.as_array()),
+            );
+            let (az, bz, cz) = (s(2), s(5), s(8));
+            let ax = _mm256_sub_ps(s(0), _mm256_mul_ps(sx, az));
+            let ay = _mm256_sub_ps(s(1), _mm256_mul_ps(sy, az));
+            let bx = _mm256_sub_ps(s(3), _mm256_mul_ps(sx, bz));
+            let by = _mm256_sub_ps(s(4), _mm256_mul_ps(sy, bz));
+            let cx = _mm256_sub_ps(s(6), _mm256_mul_ps(sx, cz));
+            let cy = _mm256_sub_ps(s(7), _mm256_mul_ps(sy, cz));
+            let mut u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
+            let mut v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
+            let mut w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
+            let zero = _mm256_setzero_ps();
+            let eq0 = |x: __m256| _mm256_cmp_ps::<_CMP_EQ_OQ>(x, zero);
+            let any_zero = _mm256_movemask_ps(_mm256_or_ps(_mm256_or_ps(eq0(u), eq0(v)), eq0(w)));
+            if any_zero != 0 {
+                let (axa, aya, bxa, bya, cxa, cya) = (
+                    store(ax),
+                    store(ay),
+                    store(bx),
+                    store(by),
+                    store(cx),
+                    store(cy),
+                );
+                let (mut ua, mut va, mut wa) = (store(u), store(v), store(w));
+                let mut m = any_zero as u32;
+                while m != 0 {
+                    let l = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
+                }
+                u = ld(&ua);
+                v = ld(&va);
+                w = ld(&wa);
+            }
+            let ge0 = |x: __m256| _mm256_cmp_ps::<_CMP_GE_OS>(x, zero);
+            let le0 = |x: __m256| _mm256_cmp_ps::<_CMP_LE_OS>(x, zero);
+            let pos = _mm256_and_ps(_mm256_and_ps(ge0(u), ge0(v)), ge0(w));
+            let neg = _mm256_and_ps(_mm256_and_ps(le0(u), le0(v)), le0(w));
+            let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
+            let ok = _mm256_movemask_ps(_mm256_andnot_ps(eq0(det), _mm256_or_ps(pos, neg))) as u32;
+            if ok == 0 {
+                let z = f32x8::ZERO;
+                return (0, z, z, z, z);
+            }
+            let tn = _mm256_add_ps(
+                _mm256_add_ps(
+                    _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
+                    _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
+                ),
+                _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
+            );
+            (
+                ok,
+                to_f32x8(_mm256_div_ps(tn, det)),
+                to_f32x8(v),
+                to_f32x8(w),
+                to_f32x8(det),
+            )
+        }
+    }
+}
