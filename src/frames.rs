@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use crate::anim::{self, FrameRange};
 use crate::error::{Error, Result};
-use crate::film::Film;
+use crate::film::{Film, FilmSpec};
 use crate::flat::{self, FlatScene};
 use crate::render::{self, RenderOptions, RenderStats};
 use crate::scene::{Scene, Settings};
@@ -155,6 +155,8 @@ pub struct SequenceOptions {
     pub also: Vec<PathBuf>,
     /// How to render each frame.
     pub render: RenderOptions,
+    /// The buffers the writer reads (kept for the whole frame, reused from frame to frame).
+    pub film: FilmSpec,
 }
 
 /// Where one frame's time went.
@@ -349,9 +351,14 @@ pub fn render_sequence(
     let meshes = flat::build_meshes(scene);
     report.mesh_build = t.elapsed();
 
-    // One frame in flight to the writer: memory stays at two films.
-    let (sender, receiver) = std::sync::mpsc::sync_channel::<(u32, Film)>(1);
+    // Two films: one being rendered, one being written. The writer hands each film back when
+    // it is done, and the renderer keeps its tile scratch, so frames after the first allocate
+    // no frame buffers.
+    let (sender, receiver) = std::sync::mpsc::sync_channel::<(u32, Film)>(0);
+    let (give_back, given_back) = std::sync::mpsc::channel::<Film>();
     let output = &options.output;
+    let mut renderer = render::Renderer::new(options.render);
+    let mut films_made = 0;
     let (rendered, written) = std::thread::scope(|scope| {
         let writer = scope.spawn(move || -> Result<Vec<Duration>> {
             let mut times = Vec::new();
@@ -359,6 +366,7 @@ pub fn render_sequence(
                 let t = Instant::now();
                 write(frame, &frame_path(output, frame), &film)?;
                 times.push(t.elapsed());
+                let _ = give_back.send(film);
             }
             Ok(times)
         });
@@ -384,7 +392,18 @@ pub fn render_sequence(
             let flat = FlatScene::extract(scene, &meshes, settings);
             timing.extract = t.elapsed();
 
-            let (film, stats): (Film, RenderStats) = render::render(&flat, &options.render, None);
+            let mut film = match given_back.try_recv() {
+                Ok(film) => film,
+                Err(_) if films_made < 2 => {
+                    films_made += 1;
+                    Film::with_spec(0, 0, Vec::new(), &options.film)
+                }
+                Err(_) => match given_back.recv() {
+                    Ok(film) => film,
+                    Err(_) => break, // the writer failed; its error is reported below
+                },
+            };
+            let stats: RenderStats = renderer.render_into(&flat, &options.film, &mut film, None);
             timing.render = stats.elapsed;
             timing.rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
             rendered.push(timing);

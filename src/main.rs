@@ -198,23 +198,36 @@ fn render_command(args: &RenderArgs) -> Result<()> {
         threads: args.threads,
         packets: !args.no_packets,
     };
+    // Only what the outputs read is kept for the whole frame; the PNG streams out in bands.
+    let spec = film_spec(&settings, args.terms.is_some(), args.aov.is_some(), None);
+    check_film_memory(&spec, 1, &settings, flat.lights.names.len(), args)?;
     let tiles = u64::from(settings.width.div_ceil(render::TILE))
         * u64::from(settings.height.div_ceil(render::TILE));
     let bar = progress_bar(args.quiet, tiles);
     let tick = |n: u64| bar.inc(n);
-    let (film, stats) = render::render(&flat, &options, Some(&tick));
+    let mut renderer = render::Renderer::new(options);
+    let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+    let mut rendered = None;
+    film::atomic::write_file(&args.output, |out| {
+        let stats = film::png_out::write_rows(out, settings.width, settings.height, |rows| {
+            renderer.render_streaming(
+                &flat,
+                &spec,
+                &mut film,
+                Some(&tick),
+                settings.encoding,
+                rows,
+            )
+        })?;
+        rendered = Some(stats);
+        Ok(())
+    })?;
+    let stats = rendered.unwrap_or_default();
     bar.finish_and_clear();
 
     let write_start = Instant::now();
-    film::png_out::write_png(
-        &args.output,
-        film.width,
-        film.height,
-        &film.beauty(),
-        settings.encoding,
-    )?;
     if let Some(prefix) = &args.terms {
-        write_term_pngs(&film, prefix, settings.encoding)?;
+        write_term_pngs(&film, prefix, settings.encoding, settings.mode)?;
     }
     let write_time = write_start.elapsed();
     let aov_start = Instant::now();
@@ -278,7 +291,16 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
             Error::Usage("the scene has no animation length: give --frames, e.g. `--frames 0..=119`, or set `frames` or `duration` in its settings".into())
         })?,
     };
+    let spec = film_spec(
+        &settings,
+        args.terms.is_some(),
+        args.aov.is_some(),
+        Some(settings.encoding),
+    );
+    // A film being rendered and one being written.
+    check_film_memory(&spec, 2, &settings, scene_light_count(&scene), args)?;
     let options = SequenceOptions {
+        film: spec,
         range,
         shard,
         resume: args.resume,
@@ -301,16 +323,17 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     let aov = args.aov.clone();
     let aov_compression = args.aov_compression;
     let encoding = settings.encoding;
+    let mode = settings.mode;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
         // Terms and AOVs first, the main image last: its existence marks the frame complete.
         if let Some(prefix) = &terms {
-            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
+            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding, mode)?;
         }
         if let Some(aov) = &aov {
             let path = frames::frame_path(aov, frame);
             film::exr::write_aov_with(&path, film, encoding, aov_compression)?;
         }
-        film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
+        film::png_out::write_rgb8(path, film.width, film.height, &film.beauty_rgb8(encoding))
     };
     let mut sized = false;
     let report =
@@ -371,9 +394,93 @@ fn progress_bar(quiet: bool, tiles: u64) -> indicatif::ProgressBar {
     bar
 }
 
-/// One PNG per summed component and per light term.
-fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Result<()> {
-    let mut names: Vec<String> = film::COMPONENTS.iter().map(|s| s.to_string()).collect();
+/// The full-frame buffers the outputs asked for read: `--terms` the term slots (and the path
+/// split when tracing: in ray casting nothing is reflected or refracted), `--aov` every buffer.
+fn film_spec(
+    settings: &Settings,
+    terms: bool,
+    aov: bool,
+    rgb8: Option<scene::Encoding>,
+) -> film::FilmSpec {
+    film::FilmSpec {
+        terms: terms || aov,
+        split: aov || (terms && settings.mode == Mode::Trace),
+        aovs: aov,
+        rgb8,
+    }
+}
+
+/// The number of lights of a scene (what sizes its term slots).
+fn scene_light_count(scene: &Scene) -> usize {
+    scene.world.query::<&scene::Light>().iter().count()
+}
+
+/// Bytes the system can still give this process (`MemAvailable`), if known.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses, before rendering, full-frame buffers (`films` films of `spec`, plus what writing
+/// them takes) that would not fit in the available memory, naming the option that asks for them.
+fn check_film_memory(
+    spec: &film::FilmSpec,
+    films: u64,
+    settings: &Settings,
+    lights: usize,
+    args: &RenderArgs,
+) -> Result<()> {
+    let (w, h) = (settings.width, settings.height);
+    let pixels = u64::from(w) * u64::from(h);
+    let film_bytes = films * spec.bytes(w, h, lights);
+    // Writing: the EXR writer copies every channel once more; a term PNG is summed into one
+    // linear buffer and encoded to 8 bits.
+    let writing = if args.aov.is_some() {
+        spec.bytes(w, h, lights) + 12 * pixels
+    } else if args.terms.is_some() {
+        15 * pixels
+    } else {
+        0
+    };
+    let needed = film_bytes + writing;
+    let option = if args.aov.is_some() {
+        "--aov"
+    } else if args.terms.is_some() {
+        "--terms"
+    } else {
+        "the frame sequence"
+    };
+    match available_memory() {
+        Some(available) if needed > available => Err(Error::Usage(format!(
+            "{option} needs {needed} bytes ({:.1} GiB) of full-frame buffers for {w}×{h} pixels with {lights} light{}, but only {available} bytes ({:.1} GiB) are available; lower --width/--height{}",
+            needed as f64 / f64::from(1u32 << 30),
+            if lights == 1 { "" } else { "s" },
+            available as f64 / f64::from(1u32 << 30),
+            if option.starts_with("--") {
+                format!(" or drop {option}")
+            } else {
+                String::new()
+            }
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// One PNG per summed component and per light term (no reflected or refracted image in ray
+/// casting, where nothing is reflected or refracted).
+fn write_term_pngs(
+    film: &Film,
+    prefix: &Path,
+    encoding: scene::Encoding,
+    mode: Mode,
+) -> Result<()> {
+    let mut names: Vec<String> = film::COMPONENTS
+        .iter()
+        .filter(|&&c| mode == Mode::Trace || !matches!(c, "reflected" | "refracted"))
+        .map(|s| s.to_string())
+        .collect();
     for light in &film.light_names {
         for term in ["ambient", "diffuse", "specular"] {
             names.push(format!("{light}.{term}"));

@@ -1,8 +1,9 @@
 //! One frame: tiles in parallel, primary rays in 8-ray packets, shading into term slots.
 //!
-//! Each 16×16 tile is rendered by one task into its own buffers and copied into the film in tile
-//! order, and every pixel's value depends only on its own samples, so the output is
-//! byte-identical for any thread count, tile order and packet size.
+//! Each 16×16 tile is rendered by one task into its thread's scratch buffers, then written
+//! straight into the film buffers that were asked for ([`FilmSpec`]) and into the band of 8-bit
+//! rows streaming to the PNG encoder. Every pixel's value depends only on its own samples, so
+//! the output is byte-identical for any thread count, tile order and packet size.
 
 use std::time::{Duration, Instant};
 
@@ -10,8 +11,11 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::accel::{PACKET_LANES, Ray, RayPacket};
-use crate::film::Film;
+use std::sync::Mutex;
+
+use crate::film::{Film, FilmSpec, encode_pixel};
 use crate::flat::FlatScene;
+use crate::scene::Encoding;
 use crate::shade::{self, PathSplit, RayCounts};
 use crate::trace::{self, SceneHit};
 
@@ -107,102 +111,393 @@ fn thread_pool(threads: usize) -> Option<std::sync::Arc<rayon::ThreadPool>> {
     Some(pool)
 }
 
-/// One tile's results, pixel-major inside the tile.
-struct TileResult {
-    x0: u32,
-    y0: u32,
-    w: u32,
-    h: u32,
-    /// `slots` values per pixel.
+/// Tiles in flight between two hand-overs of streamed rows to the encoder (rounded up to whole
+/// rows of tiles): enough that the band barrier costs little, few enough that the bands stay
+/// small (a 16384-pixel-wide image streams one row of tiles at a time, 786 KB).
+const BAND_TILES: u32 = 1024;
+
+/// Band buffers: one being filled, one queued, one being encoded.
+const BAND_BUFFERS: usize = 3;
+
+/// A tile's working buffers, pixel-major inside the tile; one per worker thread, reused for
+/// every tile and frame (cleared, never reallocated once large enough).
+#[derive(Default)]
+struct TileScratch {
+    /// `slots` values per pixel: the per-light terms are always accumulated per component.
     terms: Vec<Vec3>,
     split: Vec<PathSplit>,
     first: Vec<shade::FirstHit>,
     normal: Vec<Vec3>,
     albedo: Vec<Vec3>,
-    rays: RayCounts,
-    primary_time: Duration,
-    shading_time: Duration,
+    /// What this thread's tiles did in the current frame.
+    stats: RenderStats,
 }
 
-/// Renders a frame. `progress` is told of each finished tile.
+impl TileScratch {
+    /// Clears the buffers for a tile of `pixels` pixels and `slots` slots.
+    fn reset(&mut self, pixels: usize, slots: usize) {
+        fn refill<T: Clone>(v: &mut Vec<T>, len: usize, value: T) {
+            v.clear();
+            v.resize(len, value);
+        }
+        refill(&mut self.terms, pixels * slots, Vec3::ZERO);
+        refill(&mut self.split, pixels, PathSplit::default());
+        refill(&mut self.first, pixels, shade::FirstHit::default());
+        refill(&mut self.normal, pixels, Vec3::ZERO);
+        refill(&mut self.albedo, pixels, Vec3::ZERO);
+    }
+}
+
+/// A buffer that the tile tasks of one frame write into at once. Tiles partition the image and
+/// each writes only its own pixels, so no element is written by two threads, and nothing reads
+/// the buffer until every task has finished (the `'a` borrow of the buffer ends after that).
+struct Disjoint<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _buffer: std::marker::PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: the tasks write disjoint elements (see the type's comment); `T` values are only moved
+// in, never shared.
+unsafe impl<T: Send> Sync for Disjoint<'_, T> {}
+// SAFETY: as above.
+unsafe impl<T: Send> Send for Disjoint<'_, T> {}
+
+impl<'a, T: Copy> Disjoint<'a, T> {
+    fn new(buffer: &'a mut [T]) -> Self {
+        Disjoint {
+            ptr: buffer.as_mut_ptr(),
+            len: buffer.len(),
+            _buffer: std::marker::PhantomData,
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Writes element `i`; the caller's tile owns it (bounds are checked).
+    #[inline]
+    fn write(&self, i: usize, value: T) {
+        assert!(i < self.len, "pixel {i} outside a buffer of {}", self.len);
+        // SAFETY: in bounds (checked above); only the tile owning element `i` writes it, and
+        // no one reads the buffer while tiles are being written.
+        unsafe { self.ptr.add(i).write(value) }
+    }
+}
+
+/// Where finished tiles go: the film's kept buffers, and the band of 8-bit rows being streamed.
+struct Targets<'a> {
+    width: u32,
+    pixels: usize,
+    terms: Disjoint<'a, Vec3>,
+    reflected: Disjoint<'a, Vec3>,
+    refracted: Disjoint<'a, Vec3>,
+    depth: Disjoint<'a, f32>,
+    normal: Disjoint<'a, Vec3>,
+    albedo: Disjoint<'a, Vec3>,
+    object: Disjoint<'a, u32>,
+    rgb8: Disjoint<'a, u8>,
+    rgb8_encoding: Encoding,
+}
+
+/// The band of rows `y0..` being filled for the encoder.
+struct Band<'a> {
+    y0: u32,
+    rgb8: Disjoint<'a, u8>,
+    encoding: Encoding,
+}
+
+/// Takes finished 8-bit rows of the image, top to bottom (a PNG stream writer).
+pub type RowSink<'a> = &'a mut (dyn FnMut(&[u8]) -> std::io::Result<()> + Send);
+
+/// Renders frames, keeping its per-thread tile scratch and band buffers from frame to frame.
+pub struct Renderer {
+    options: RenderOptions,
+    scratch: Vec<Mutex<TileScratch>>,
+    bands: Vec<Vec<u8>>,
+}
+
+impl Renderer {
+    /// A renderer with no buffers yet (the first frame allocates them).
+    pub fn new(options: RenderOptions) -> Renderer {
+        Renderer {
+            options,
+            scratch: Vec::new(),
+            bands: Vec::new(),
+        }
+    }
+
+    /// Renders a frame into `film`, which is first made to fit the frame and `spec` (its
+    /// buffers are reused when they already do). `progress` is told of each finished tile.
+    pub fn render_into(
+        &mut self,
+        scene: &FlatScene,
+        spec: &FilmSpec,
+        film: &mut Film,
+        progress: Option<&(dyn Fn(u64) + Sync)>,
+    ) -> RenderStats {
+        let (stats, _) = self.render_frame(scene, spec, film, progress, None);
+        stats
+    }
+
+    /// Renders a frame like [`Renderer::render_into`], and streams the beauty image's 8-bit
+    /// rows (`encoding`), top to bottom, in bands, to `rows` as they are finished. `rows` runs
+    /// on a thread of its own, so encoding overlaps tracing. Stops at the first error of `rows`.
+    pub fn render_streaming(
+        &mut self,
+        scene: &FlatScene,
+        spec: &FilmSpec,
+        film: &mut Film,
+        progress: Option<&(dyn Fn(u64) + Sync)>,
+        encoding: Encoding,
+        rows: RowSink,
+    ) -> std::io::Result<RenderStats> {
+        let (stats, result) =
+            self.render_frame(scene, spec, film, progress, Some((encoding, rows)));
+        result.map(|()| stats)
+    }
+
+    fn render_frame(
+        &mut self,
+        scene: &FlatScene,
+        spec: &FilmSpec,
+        film: &mut Film,
+        progress: Option<&(dyn Fn(u64) + Sync)>,
+        stream: Option<(Encoding, RowSink)>,
+    ) -> (RenderStats, std::io::Result<()>) {
+        let start = Instant::now();
+        let (width, height) = (scene.settings.width, scene.settings.height);
+        film.fit(width, height, &scene.lights.names, spec);
+        let tiles_x = width.div_ceil(TILE);
+        let tiles_y = height.div_ceil(TILE);
+        let pool = thread_pool(self.options.threads);
+        let run = |f: &(dyn Fn() + Sync)| match &pool {
+            Some(pool) => pool.install(f),
+            None => f(),
+        };
+
+        // One scratch per worker thread.
+        let threads = pool
+            .as_ref()
+            .map_or_else(rayon::current_num_threads, |p| p.current_num_threads());
+        while self.scratch.len() < threads.max(1) {
+            self.scratch.push(Mutex::new(TileScratch::default()));
+        }
+        for s in &mut self.scratch {
+            if let Ok(s) = s.get_mut() {
+                s.stats = RenderStats::default();
+            }
+        }
+
+        let targets = Targets {
+            width,
+            pixels: film.pixels(),
+            terms: Disjoint::new(&mut film.terms),
+            reflected: Disjoint::new(&mut film.reflected),
+            refracted: Disjoint::new(&mut film.refracted),
+            depth: Disjoint::new(&mut film.depth),
+            normal: Disjoint::new(&mut film.normal),
+            albedo: Disjoint::new(&mut film.albedo),
+            object: Disjoint::new(&mut film.object),
+            rgb8: Disjoint::new(&mut film.rgb8),
+            rgb8_encoding: film.rgb8_encoding,
+        };
+        let scene_options = &self.options;
+        let scratch = &self.scratch;
+        // Renders the tiles of tile rows `rows` into the targets (and `band`).
+        let render_rows = |rows: std::ops::Range<u32>, band: Option<&Band>| {
+            run(&|| {
+                (rows.start * tiles_x..rows.end * tiles_x)
+                    .into_par_iter()
+                    .for_each(|tile| {
+                        let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+                        let slot = rayon::current_thread_index().unwrap_or(0) % scratch.len();
+                        // Uncontended: one scratch per worker thread.
+                        let Ok(mut s) = scratch[slot].lock() else {
+                            return;
+                        };
+                        render_tile(scene, scene_options, x0, y0, &mut s);
+                        store_tile(scene, &mut s, x0, y0, &targets, band);
+                        drop(s);
+                        if let Some(p) = progress {
+                            p(1);
+                        }
+                    });
+            });
+        };
+
+        let result = match stream {
+            None => {
+                render_rows(0..tiles_y, None);
+                Ok(())
+            }
+            Some((encoding, sink)) => {
+                // Stream bands of tile rows to an encoder thread, recycling the band buffers.
+                let band_tile_rows = BAND_TILES.div_ceil(tiles_x).clamp(1, tiles_y.max(1));
+                let band_bytes = (band_tile_rows * TILE * width * 3) as usize;
+                let mut free = std::mem::take(&mut self.bands);
+                free.resize_with(BAND_BUFFERS, Vec::new);
+                for b in &mut free {
+                    b.resize(band_bytes, 0);
+                }
+                let result = std::thread::scope(|scope| {
+                    let (full_tx, full_rx) = std::sync::mpsc::sync_channel::<(Vec<u8>, usize)>(1);
+                    let (free_tx, free_rx) = std::sync::mpsc::channel::<Vec<u8>>();
+                    let encoder = scope.spawn(move || -> std::io::Result<()> {
+                        for (band, len) in full_rx {
+                            let written = sink(&band[..len]);
+                            let _ = free_tx.send(band);
+                            written?;
+                        }
+                        Ok(())
+                    });
+                    for first_row in (0..tiles_y).step_by(band_tile_rows as usize) {
+                        let rows = first_row..(first_row + band_tile_rows).min(tiles_y);
+                        let Some(mut buffer) = free.pop().or_else(|| free_rx.recv().ok()) else {
+                            break; // the encoder failed; its error is returned below
+                        };
+                        let y0 = rows.start * TILE;
+                        let len =
+                            ((rows.end * TILE).min(height) - y0) as usize * width as usize * 3;
+                        {
+                            let band = Band {
+                                y0,
+                                rgb8: Disjoint::new(&mut buffer[..len]),
+                                encoding,
+                            };
+                            render_rows(rows, Some(&band));
+                        }
+                        if full_tx.send((buffer, len)).is_err() {
+                            break;
+                        }
+                    }
+                    drop(full_tx);
+                    let result = encoder.join().unwrap_or_else(|_| {
+                        Err(std::io::Error::other("the image encoder thread panicked"))
+                    });
+                    free.extend(free_rx.try_iter());
+                    result
+                });
+                self.bands = free;
+                result
+            }
+        };
+
+        let mut stats = RenderStats::default();
+        for s in &mut self.scratch {
+            if let Ok(s) = s.get_mut() {
+                stats.rays.add(&s.stats.rays);
+                stats.primary_time += s.stats.primary_time;
+                stats.shading_time += s.stats.shading_time;
+            }
+        }
+        stats.elapsed = start.elapsed();
+        (stats, result)
+    }
+}
+
+/// Renders a frame into a new film with every buffer ([`FilmSpec::all_terms`]).
 pub fn render(
     scene: &FlatScene,
     options: &RenderOptions,
     progress: Option<&(dyn Fn(u64) + Sync)>,
 ) -> (Film, RenderStats) {
-    let start = Instant::now();
-    let (width, height) = (scene.settings.width, scene.settings.height);
-    let tiles_x = width.div_ceil(TILE);
-    let tiles_y = height.div_ceil(TILE);
-    let tiles: Vec<(u32, u32)> = (0..tiles_y)
-        .flat_map(|ty| (0..tiles_x).map(move |tx| (tx * TILE, ty * TILE)))
-        .collect();
-    let run = || -> Vec<TileResult> {
-        tiles
-            .par_iter()
-            .map(|&(x0, y0)| {
-                let tile = render_tile(scene, options, x0, y0);
-                if let Some(p) = progress {
-                    p(1);
-                }
-                tile
-            })
-            .collect()
-    };
-    let results = match thread_pool(options.threads) {
-        Some(pool) => pool.install(run),
-        None => run(),
-    };
-
-    let mut film = Film::new(width, height, scene.lights.names.clone());
-    let slots = film.slots();
-    let pixels = film.pixels();
-    let mut stats = RenderStats::default();
-    for tile in results {
-        for ty in 0..tile.h {
-            for tx in 0..tile.w {
-                let local = (ty * tile.w + tx) as usize;
-                let global = ((tile.y0 + ty) * width + tile.x0 + tx) as usize;
-                for s in 0..slots {
-                    film.terms[s * pixels + global] = tile.terms[local * slots + s];
-                }
-                film.reflected[global] = tile.split[local].reflected;
-                film.refracted[global] = tile.split[local].refracted;
-                film.depth[global] = tile.first[local].depth;
-                film.object[global] = tile.first[local].object;
-                film.normal[global] = tile.normal[local];
-                film.albedo[global] = tile.albedo[local];
-            }
-        }
-        stats.rays.add(&tile.rays);
-        stats.primary_time += tile.primary_time;
-        stats.shading_time += tile.shading_time;
-    }
-    stats.elapsed = start.elapsed();
+    let spec = FilmSpec::all_terms();
+    let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+    let stats = Renderer::new(*options).render_into(scene, &spec, &mut film, progress);
     (film, stats)
 }
 
-fn render_tile(scene: &FlatScene, options: &RenderOptions, x0: u32, y0: u32) -> TileResult {
+/// A finished tile: averages the samples, sums the beauty from the slots in slot order (as
+/// [`Film::beauty`] does, so every path gives the same bytes), and writes what the targets keep.
+fn store_tile(
+    scene: &FlatScene,
+    tile: &mut TileScratch,
+    x0: u32,
+    y0: u32,
+    targets: &Targets,
+    band: Option<&Band>,
+) {
+    let (width, height) = (scene.settings.width, scene.settings.height);
+    let w = TILE.min(width - x0);
+    let h = TILE.min(height - y0);
+    let slots = scene.term_slots();
+    let samples = scene.settings.samples;
+    if samples > 1 {
+        let inv = 1.0 / samples as f32;
+        tile.terms.iter_mut().for_each(|v| *v *= inv);
+        for s in &mut tile.split {
+            s.reflected *= inv;
+            s.refracted *= inv;
+        }
+        tile.normal.iter_mut().for_each(|v| *v *= inv);
+        tile.albedo.iter_mut().for_each(|v| *v *= inv);
+    }
+    let pixels = targets.pixels;
+    let keep_terms = !targets.terms.is_empty();
+    let keep_split = !targets.reflected.is_empty();
+    let keep_aovs = !targets.depth.is_empty();
+    let keep_rgb8 = !targets.rgb8.is_empty();
+    for ty in 0..h {
+        for tx in 0..w {
+            let local = (ty * w + tx) as usize;
+            let (gx, gy) = (x0 + tx, y0 + ty);
+            let global = (gy * targets.width + gx) as usize;
+            let terms = &tile.terms[local * slots..(local + 1) * slots];
+            if keep_terms {
+                for (s, &v) in terms.iter().enumerate() {
+                    targets.terms.write(s * pixels + global, v);
+                }
+            }
+            if keep_split {
+                targets.reflected.write(global, tile.split[local].reflected);
+                targets.refracted.write(global, tile.split[local].refracted);
+            }
+            if keep_aovs {
+                targets.depth.write(global, tile.first[local].depth);
+                targets.object.write(global, tile.first[local].object);
+                targets.normal.write(global, tile.normal[local]);
+                targets.albedo.write(global, tile.albedo[local]);
+            }
+            if !keep_rgb8 && band.is_none() {
+                continue;
+            }
+            let mut beauty = Vec3::ZERO;
+            for &v in terms {
+                beauty += v;
+            }
+            if keep_rgb8 {
+                let rgb = encode_pixel(beauty, targets.rgb8_encoding);
+                for (c, &byte) in rgb.iter().enumerate() {
+                    targets.rgb8.write(global * 3 + c, byte);
+                }
+            }
+            if let Some(band) = band {
+                let rgb = encode_pixel(beauty, band.encoding);
+                let row = ((gy - band.y0) * targets.width + gx) as usize;
+                for (c, &byte) in rgb.iter().enumerate() {
+                    band.rgb8.write(row * 3 + c, byte);
+                }
+            }
+        }
+    }
+}
+
+fn render_tile(
+    scene: &FlatScene,
+    options: &RenderOptions,
+    x0: u32,
+    y0: u32,
+    tile: &mut TileScratch,
+) {
     let (width, height) = (scene.settings.width, scene.settings.height);
     let w = TILE.min(width - x0);
     let h = TILE.min(height - y0);
     let slots = scene.term_slots();
     let n = (w * h) as usize;
     let samples = scene.settings.samples;
-    let mut tile = TileResult {
-        x0,
-        y0,
-        w,
-        h,
-        terms: vec![Vec3::ZERO; n * slots],
-        split: vec![PathSplit::default(); n],
-        first: vec![shade::FirstHit::default(); n],
-        normal: vec![Vec3::ZERO; n],
-        albedo: vec![Vec3::ZERO; n],
-        rays: RayCounts::default(),
-        primary_time: Duration::ZERO,
-        shading_time: Duration::ZERO,
-    };
+    tile.reset(n, slots);
     let camera = &scene.camera;
     let origin = camera.origin();
     let mut hits = [None::<SceneHit>; PACKET_LANES];
@@ -249,8 +544,8 @@ fn render_tile(scene: &FlatScene, options: &RenderOptions, x0: u32, y0: u32) -> 
                     }
                 }
                 let t1 = Instant::now();
-                tile.primary_time += t1 - t0;
-                tile.rays.primary += u64::from(active.count_ones());
+                tile.stats.primary_time += t1 - t0;
+                tile.stats.rays.primary += u64::from(active.count_ones());
                 for l in 0..PACKET_LANES {
                     if active & (1 << l) == 0 {
                         continue;
@@ -262,7 +557,7 @@ fn render_tile(scene: &FlatScene, options: &RenderOptions, x0: u32, y0: u32) -> 
                         hits[l],
                         &mut tile.terms[p * slots..(p + 1) * slots],
                         &mut tile.split[p],
-                        &mut tile.rays,
+                        &mut tile.stats.rays,
                     );
                     if k == 0 {
                         tile.first[p] = first;
@@ -270,21 +565,10 @@ fn render_tile(scene: &FlatScene, options: &RenderOptions, x0: u32, y0: u32) -> 
                     tile.normal[p] += first.normal;
                     tile.albedo[p] += first.albedo;
                 }
-                tile.shading_time += t1.elapsed();
+                tile.stats.shading_time += t1.elapsed();
             }
         }
     }
-    if samples > 1 {
-        let inv = 1.0 / samples as f32;
-        tile.terms.iter_mut().for_each(|v| *v *= inv);
-        for s in &mut tile.split {
-            s.reflected *= inv;
-            s.refracted *= inv;
-        }
-        tile.normal.iter_mut().for_each(|v| *v *= inv);
-        tile.albedo.iter_mut().for_each(|v| *v *= inv);
-    }
-    tile
 }
 
 #[cfg(test)]

@@ -4,6 +4,10 @@
 //! (reflected, refracted) and the AOVs (depth, normal, albedo, object id). The beauty image is
 //! computed as the sum of the slots, in slot order, at output time, so the image and its terms
 //! can never disagree.
+//!
+//! Which buffers a film holds is decided by the outputs asked for ([`FilmSpec`]): a plain PNG
+//! needs none of them (its rows stream to the encoder while the frame renders), `--terms` the
+//! term slots, `--aov` every buffer. A buffer that is not asked for is an empty `Vec`.
 
 pub mod atomic;
 pub mod exr;
@@ -37,6 +41,71 @@ pub struct Film {
     pub albedo: Vec<Vec3>,
     /// First-hit entity index (first sample; `u32::MAX` on a miss).
     pub object: Vec<u32>,
+    /// The beauty image as 8-bit RGB in `rgb8_encoding` (empty unless a [`FilmSpec`] asks for
+    /// it; a sequence keeps it so a writer thread can encode the frame while the next renders).
+    pub rgb8: Vec<u8>,
+    /// The encoding of `rgb8`.
+    pub rgb8_encoding: Encoding,
+}
+
+/// Which full-frame buffers a render keeps, decided by the outputs asked for. Everything else
+/// lives only in tile scratch while a tile is shaded.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FilmSpec {
+    /// Every term slot (background, emission, global ambient, each light's three terms).
+    pub terms: bool,
+    /// The path split (reflected, refracted).
+    pub split: bool,
+    /// Depth, normal, albedo and object id.
+    pub aovs: bool,
+    /// The beauty image as encoded 8-bit RGB.
+    pub rgb8: Option<Encoding>,
+}
+
+impl FilmSpec {
+    /// No full-frame buffer at all: the beauty image only streams out in bands.
+    pub const BEAUTY_STREAM: FilmSpec = FilmSpec {
+        terms: false,
+        split: false,
+        aovs: false,
+        rgb8: None,
+    };
+
+    /// Every buffer: all term slots, the path split and the AOVs (what `--aov`, relighting and
+    /// `feny watch` read).
+    pub const fn all_terms() -> FilmSpec {
+        FilmSpec {
+            terms: true,
+            split: true,
+            aovs: true,
+            rgb8: None,
+        }
+    }
+
+    /// Bytes of full-frame buffers per pixel for `lights` lights.
+    pub fn bytes_per_pixel(&self, lights: usize) -> u64 {
+        let vec3 = std::mem::size_of::<Vec3>() as u64;
+        let mut bytes = 0;
+        if self.terms {
+            bytes += vec3 * shade::slot_count(lights) as u64;
+        }
+        if self.split {
+            bytes += 2 * vec3;
+        }
+        if self.aovs {
+            // depth (f32), normal, albedo, object id (u32)
+            bytes += 4 + 2 * vec3 + 4;
+        }
+        if self.rgb8.is_some() {
+            bytes += 3;
+        }
+        bytes
+    }
+
+    /// Bytes of full-frame buffers of a `width`×`height` film with `lights` lights.
+    pub fn bytes(&self, width: u32, height: u32, lights: usize) -> u64 {
+        u64::from(width) * u64::from(height) * self.bytes_per_pixel(lights)
+    }
 }
 
 /// The named, summed term images a user asks for (`--terms`), besides the per-light ones.
@@ -51,21 +120,63 @@ pub const COMPONENTS: [&str; 7] = [
 ];
 
 impl Film {
-    /// A black film with `slots` term buffers.
+    /// A black film with every buffer ([`FilmSpec::all_terms`]).
     pub fn new(width: u32, height: u32, light_names: Vec<String>) -> Film {
+        Film::with_spec(width, height, light_names, &FilmSpec::all_terms())
+    }
+
+    /// A black film with the buffers `spec` asks for (the others empty).
+    pub fn with_spec(width: u32, height: u32, light_names: Vec<String>, spec: &FilmSpec) -> Film {
         let pixels = width as usize * height as usize;
         let slots = shade::slot_count(light_names.len());
+        let keep = |on: bool| if on { pixels } else { 0 };
         Film {
             width,
             height,
             light_names,
-            terms: vec![Vec3::ZERO; slots * pixels],
-            reflected: vec![Vec3::ZERO; pixels],
-            refracted: vec![Vec3::ZERO; pixels],
-            depth: vec![f32::INFINITY; pixels],
-            normal: vec![Vec3::ZERO; pixels],
-            albedo: vec![Vec3::ZERO; pixels],
-            object: vec![u32::MAX; pixels],
+            terms: vec![Vec3::ZERO; keep(spec.terms) * slots],
+            reflected: vec![Vec3::ZERO; keep(spec.split)],
+            refracted: vec![Vec3::ZERO; keep(spec.split)],
+            depth: vec![f32::INFINITY; keep(spec.aovs)],
+            normal: vec![Vec3::ZERO; keep(spec.aovs)],
+            albedo: vec![Vec3::ZERO; keep(spec.aovs)],
+            object: vec![u32::MAX; keep(spec.aovs)],
+            rgb8: vec![0; keep(spec.rgb8.is_some()) * 3],
+            rgb8_encoding: spec.rgb8.unwrap_or(Encoding::Direct),
+        }
+    }
+
+    /// Which buffers this film holds.
+    pub fn spec(&self) -> FilmSpec {
+        FilmSpec {
+            terms: !self.terms.is_empty(),
+            split: !self.reflected.is_empty(),
+            aovs: !self.depth.is_empty(),
+            rgb8: (!self.rgb8.is_empty()).then_some(self.rgb8_encoding),
+        }
+    }
+
+    /// Makes this film fit a frame of `width`×`height` with these lights and `spec`, reusing
+    /// its buffers when they already fit (a sequence's frames then allocate nothing).
+    pub fn fit(&mut self, width: u32, height: u32, light_names: &[String], spec: &FilmSpec) {
+        if self.width != width
+            || self.height != height
+            || self.light_names.len() != light_names.len()
+            || self.spec() != *spec
+        {
+            *self = Film::with_spec(width, height, light_names.to_vec(), spec);
+        } else if self.light_names != light_names {
+            self.light_names = light_names.to_vec();
+        }
+    }
+
+    /// The beauty image as 8-bit RGB: the kept `rgb8` if it is in `encoding`, else encoded from
+    /// the sum of the slots.
+    pub fn beauty_rgb8(&self, encoding: Encoding) -> std::borrow::Cow<'_, [u8]> {
+        if !self.rgb8.is_empty() && self.rgb8_encoding == encoding {
+            std::borrow::Cow::Borrowed(&self.rgb8)
+        } else {
+            std::borrow::Cow::Owned(encode_rgb8(&self.beauty(), encoding))
         }
     }
 
@@ -147,6 +258,12 @@ pub fn encode_channel(c: f32, encoding: Encoding) -> u8 {
         }
     };
     (c * 255.0).round() as u8
+}
+
+/// A linear colour as 8-bit RGB (see [`encode_channel`]).
+#[inline]
+pub fn encode_pixel(p: Vec3, encoding: Encoding) -> [u8; 3] {
+    p.to_array().map(|c| encode_channel(c, encoding))
 }
 
 /// An RGB buffer as 8-bit RGB bytes.

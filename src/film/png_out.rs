@@ -1,4 +1,4 @@
-//! PNG output (8-bit RGB), written atomically.
+//! PNG output (8-bit RGB), written atomically, whole or as a stream of rows.
 
 use std::path::Path;
 
@@ -20,18 +20,35 @@ pub fn write_png(
     write_rgb8(path, width, height, &bytes)
 }
 
-/// Writes 8-bit RGB bytes as a PNG.
+/// Writes 8-bit RGB bytes as a PNG (the same bytes as streaming them with [`write_rows`]).
 pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    atomic::write_file(path, |w| {
-        let mut encoder = png::Encoder::new(w, width, height);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(rgb)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
+    atomic::write_file(path, |w| write_rows(w, width, height, |rows| rows(rgb)))
+}
+
+/// Size of the PNG's image-data chunks when streaming.
+const STREAM_CHUNK: usize = 1 << 18;
+
+/// Writes an 8-bit RGB PNG into any [`Write`](std::io::Write) (such as a temporary file that is
+/// renamed into place when complete) row by row, so an image never has to be held whole:
+/// `fill` gets a function that takes whole rows (`3 · width` bytes each), top to bottom. Fails
+/// if `fill` writes fewer rows than the image has.
+pub fn write_rows<W: std::io::Write + Send, T>(
+    out: W,
+    width: u32,
+    height: u32,
+    fill: impl FnOnce(&mut (dyn FnMut(&[u8]) -> std::io::Result<()> + Send)) -> std::io::Result<T>,
+) -> std::io::Result<T> {
+    let mut encoder = png::Encoder::new(out, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+    let mut stream = writer
+        .stream_writer_with_size(STREAM_CHUNK)
+        .map_err(std::io::Error::other)?;
+    let result = fill(&mut |rows: &[u8]| std::io::Write::write_all(&mut stream, rows))?;
+    stream.finish().map_err(std::io::Error::other)?;
+    writer.finish().map_err(std::io::Error::other)?;
+    Ok(result)
 }
 
 /// Reads an 8-bit RGB(A) PNG back (for tests and tools): `(width, height, rgb bytes)`.
