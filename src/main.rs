@@ -163,7 +163,31 @@ fn settings_with_overrides(scene: &Scene, args: &RenderArgs) -> Result<Settings>
     Ok(s)
 }
 
+/// The most worker threads `--threads` accepts: far above any machine feny runs on, and low
+/// enough that the thread stacks fit in memory (rayon panics when it cannot spawn them).
+const MAX_THREADS: usize = 256;
+
+/// Checks the arguments that need no scene.
+fn check_render_args(args: &RenderArgs) -> Result<()> {
+    if args.threads > MAX_THREADS {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return Err(Error::Usage(format!(
+            "--threads {}: at most {MAX_THREADS} worker threads (this machine has {cores} cores; 0 uses them all)",
+            args.threads
+        )));
+    }
+    let to_stdout = film::atomic::destination(&args.output)? == film::atomic::Destination::Stdout;
+    if to_stdout && args.stats {
+        return Err(Error::Usage(
+            "--stats prints to standard output, which `-o -` uses for the image; write the image to a file"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
 fn render_command(args: &RenderArgs) -> Result<()> {
+    check_render_args(args)?;
     if args.frames.is_some() || args.shard.is_some() || feny::frames::is_pattern(&args.output) {
         return sequence_command(args);
     }
@@ -205,22 +229,33 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     let (film, stats) = render::render(&flat, &options, Some(&tick));
     bar.finish_and_clear();
 
+    // Stage every output; they appear together at commit, or (on any error) none does and
+    // the older files stay as they were.
     let write_start = Instant::now();
-    film::png_out::write_png(
+    let mut outputs = film::atomic::OutputSet::new();
+    if let Some(prefix) = &args.terms {
+        write_term_pngs(&mut outputs, &film, prefix, settings.encoding)?;
+    }
+    film::png_out::write_png_into(
+        &mut outputs,
         &args.output,
         film.width,
         film.height,
         &film.beauty(),
         settings.encoding,
     )?;
-    if let Some(prefix) = &args.terms {
-        write_term_pngs(&film, prefix, settings.encoding)?;
-    }
     let write_time = write_start.elapsed();
     let aov_start = Instant::now();
     if let Some(aov) = &args.aov {
-        film::exr::write_aov_with(aov, &film, settings.encoding, args.aov_compression)?;
+        film::exr::write_aov_into(
+            &mut outputs,
+            aov,
+            &film,
+            settings.encoding,
+            args.aov_compression,
+        )?;
     }
+    outputs.commit()?;
     let aov_time = aov_start.elapsed();
     if !args.quiet {
         print_summary(&args.output, &settings, &stats);
@@ -303,14 +338,28 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     let encoding = settings.encoding;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
         // Terms and AOVs first, the main image last: its existence marks the frame complete.
+        let mut outputs = film::atomic::OutputSet::new();
         if let Some(prefix) = &terms {
-            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
+            write_term_pngs(
+                &mut outputs,
+                film,
+                &frames::frame_path(prefix, frame),
+                encoding,
+            )?;
         }
         if let Some(aov) = &aov {
             let path = frames::frame_path(aov, frame);
-            film::exr::write_aov_with(&path, film, encoding, aov_compression)?;
+            film::exr::write_aov_into(&mut outputs, &path, film, encoding, aov_compression)?;
         }
-        film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
+        film::png_out::write_png_into(
+            &mut outputs,
+            path,
+            film.width,
+            film.height,
+            &film.beauty(),
+            encoding,
+        )?;
+        outputs.commit()
     };
     let mut sized = false;
     let report =
@@ -371,8 +420,13 @@ fn progress_bar(quiet: bool, tiles: u64) -> indicatif::ProgressBar {
     bar
 }
 
-/// One PNG per summed component and per light term.
-fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Result<()> {
+/// One PNG per summed component and per light term, staged in `outputs`.
+fn write_term_pngs(
+    outputs: &mut film::atomic::OutputSet,
+    film: &Film,
+    prefix: &Path,
+    encoding: scene::Encoding,
+) -> Result<()> {
     let mut names: Vec<String> = film::COMPONENTS.iter().map(|s| s.to_string()).collect();
     for light in &film.light_names {
         for term in ["ambient", "diffuse", "specular"] {
@@ -393,7 +447,14 @@ fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Res
                 })
                 .collect();
             let path = PathBuf::from(format!("{}.{file_name}.png", prefix.display()));
-            film::png_out::write_png(&path, film.width, film.height, &pixels, encoding)?;
+            film::png_out::write_png_into(
+                outputs,
+                &path,
+                film.width,
+                film.height,
+                &pixels,
+                encoding,
+            )?;
         }
     }
     Ok(())

@@ -262,9 +262,10 @@ fn aov_writes_are_atomic_and_errors_leave_no_file() {
     assert!(dir.path("taken.exr").is_dir());
     assert!(dir.is_empty_but("taken.exr"));
 
-    // Through the binary: a missing folder for --aov is reported before rendering, and
-    // neither the PNG nor the EXR appears.
+    // Through the binary: an --aov folder that cannot be created (a file is in the way) is
+    // reported before rendering, and neither the PNG nor the EXR appears.
     let scene = dir.write("s.ron", TWO_LIGHTS);
+    dir.write("missing", "a file where the folder would go");
     let png = dir.path("out.png");
     let run = feny(&[
         "render",
@@ -276,7 +277,11 @@ fn aov_writes_are_atomic_and_errors_leave_no_file() {
         "-q",
     ]);
     assert!(!run.status.success());
-    assert!(run.stderr.contains("does not exist"), "{}", run.stderr);
+    assert!(
+        run.stderr.contains("is a file, not a folder"),
+        "{}",
+        run.stderr
+    );
     assert!(!png.exists());
 
     // An existing EXR is replaced only by a complete new one.

@@ -277,7 +277,7 @@ fn missing_scene_file() {
 }
 
 #[test]
-fn output_folder_must_exist() {
+fn a_missing_output_folder_is_created() {
     let dir = TempDir::new("folder");
     let scene = dir.write("s.ron", BASE);
     let out = dir.path("no/such/folder/out.png");
@@ -286,9 +286,10 @@ fn output_folder_must_exist() {
         scene.to_str().unwrap(),
         "-o",
         out.to_str().unwrap(),
+        "-q",
     ]);
-    assert_eq!(r.status.code(), Some(1));
-    assert_has(&r.stderr, &["the folder", "does not exist"]);
+    assert!(r.status.success(), "{}", r.stderr);
+    assert!(out.is_file());
 }
 
 #[test]

@@ -35,7 +35,8 @@ use exr::prelude::{
 };
 use glam::Vec3;
 
-use super::{Film, atomic};
+use super::Film;
+use super::atomic::OutputSet;
 use crate::error::{Error, Result};
 use crate::scene::Encoding;
 use crate::shade::{self, LightTerm};
@@ -215,19 +216,33 @@ pub fn write_aov_with(
     encoding: Encoding,
     compression: AovCompression,
 ) -> Result<()> {
+    let mut outputs = OutputSet::new();
+    write_aov_into(&mut outputs, path, film, encoding, compression)?;
+    outputs.commit()
+}
+
+/// Stages the AOV file of `film` at `path` in `outputs` (it appears with the run's other
+/// outputs, at [`OutputSet::commit`]).
+pub fn write_aov_into(
+    outputs: &mut OutputSet,
+    path: &Path,
+    film: &Film,
+    encoding: Encoding,
+    compression: AovCompression,
+) -> Result<()> {
     let (channels, lights) = film_channels(film);
+    // The two feny attributes go in two different maps: the EXR crate keeps attributes in hash
+    // maps and writes each map in its (per-run random) order, so two attributes in one map
+    // would make the bytes differ between runs. It writes the layer's map, then the image's.
     let mut attributes = LayerAttributes::default();
-    attributes.other.insert(
-        text(LIGHTS_ATTRIBUTE),
-        AttributeValue::TextVector(lights.iter().map(|l| text(l)).collect()),
-    );
-    attributes.other.insert(
-        text(ENCODING_ATTRIBUTE),
-        AttributeValue::Text(text(match encoding {
-            Encoding::Direct => "Direct",
-            Encoding::Srgb => "Srgb",
-        })),
-    );
+    // OpenEXR forbids an empty text vector: a scene without lights has no list (and readers
+    // then find no `<light>.diffuse.R` channel either).
+    if !lights.is_empty() {
+        attributes.other.insert(
+            text(LIGHTS_ATTRIBUTE),
+            AttributeValue::TextVector(lights.iter().map(|l| text(l)).collect()),
+        );
+    }
     attributes.software_name = Some(text(concat!("feny ", env!("CARGO_PKG_VERSION"))));
     let layer = Layer::new(
         (film.width as usize, film.height as usize),
@@ -235,8 +250,15 @@ pub fn write_aov_with(
         compression.encoding(),
         AnyChannels::sort(channels.into()),
     );
-    let image = Image::from_layer(layer);
-    atomic::write_file(path, |w| {
+    let mut image = Image::from_layer(layer);
+    image.attributes.other.insert(
+        text(ENCODING_ATTRIBUTE),
+        AttributeValue::Text(text(match encoding {
+            Encoding::Direct => "Direct",
+            Encoding::Srgb => "Srgb",
+        })),
+    );
+    outputs.write(path, |w| {
         image
             .write()
             .to_buffered(&mut *w)

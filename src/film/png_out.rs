@@ -4,7 +4,8 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use super::{atomic, encode_rgb8};
+use super::atomic::{self, OutputSet};
+use super::encode_rgb8;
 use crate::error::Result;
 use crate::scene::Encoding;
 
@@ -22,16 +23,38 @@ pub fn write_png(
 
 /// Writes 8-bit RGB bytes as a PNG.
 pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    atomic::write_file(path, |w| {
-        let mut encoder = png::Encoder::new(w, width, height);
-        encoder.set_color(png::ColorType::Rgb);
-        encoder.set_depth(png::BitDepth::Eight);
-        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-        writer
-            .write_image_data(rgb)
-            .map_err(std::io::Error::other)?;
-        writer.finish().map_err(std::io::Error::other)
-    })
+    atomic::write_file(path, |w| encode_rgb8_png(w, width, height, rgb))
+}
+
+/// Stages a linear RGB buffer as an 8-bit PNG at `path` in `outputs` (it appears with the
+/// run's other outputs, at [`OutputSet::commit`]).
+pub fn write_png_into(
+    outputs: &mut OutputSet,
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixels: &[Vec3],
+    encoding: Encoding,
+) -> Result<()> {
+    let bytes = encode_rgb8(pixels, encoding);
+    outputs.write(path, |w| encode_rgb8_png(w, width, height, &bytes))
+}
+
+/// Encodes 8-bit RGB bytes as a PNG into `w`.
+fn encode_rgb8_png(
+    w: impl std::io::Write,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+) -> std::io::Result<()> {
+    let mut encoder = png::Encoder::new(w, width, height);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+    writer
+        .write_image_data(rgb)
+        .map_err(std::io::Error::other)?;
+    writer.finish().map_err(std::io::Error::other)
 }
 
 /// Reads an 8-bit RGB(A) PNG back (for tests and tools): `(width, height, rgb bytes)`.
