@@ -163,7 +163,31 @@ fn settings_with_overrides(scene: &Scene, args: &RenderArgs) -> Result<Settings>
     Ok(s)
 }
 
+/// The most worker threads `--threads` accepts: far above any machine feny runs on, and low
+/// enough that the thread stacks fit in memory (rayon panics when it cannot spawn them).
+const MAX_THREADS: usize = 256;
+
+/// Checks the arguments that need no scene.
+fn check_render_args(args: &RenderArgs) -> Result<()> {
+    if args.threads > MAX_THREADS {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return Err(Error::Usage(format!(
+            "--threads {}: at most {MAX_THREADS} worker threads (this machine has {cores} cores; 0 uses them all)",
+            args.threads
+        )));
+    }
+    let to_stdout = film::atomic::destination(&args.output)? == film::atomic::Destination::Stdout;
+    if to_stdout && args.stats {
+        return Err(Error::Usage(
+            "--stats prints to standard output, which `-o -` uses for the image; write the image to a file"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
 fn render_command(args: &RenderArgs) -> Result<()> {
+    check_render_args(args)?;
     if args.frames.is_some() || args.shard.is_some() || feny::frames::is_pattern(&args.output) {
         return sequence_command(args);
     }
@@ -207,8 +231,11 @@ fn render_command(args: &RenderArgs) -> Result<()> {
     let tick = |n: u64| bar.inc(n);
     let mut renderer = render::Renderer::new(options);
     let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+    // Stage every output; they appear together at commit, or (on any error) none does and
+    // the older files stay as they were. The image streams into its staged file as it renders.
+    let mut outputs = film::atomic::OutputSet::new();
     let mut rendered = None;
-    film::atomic::write_file(&args.output, |out| {
+    outputs.write(&args.output, |out| {
         let stats = film::png_out::write_rows(out, settings.width, settings.height, |rows| {
             renderer.render_streaming(
                 &flat,
@@ -227,13 +254,26 @@ fn render_command(args: &RenderArgs) -> Result<()> {
 
     let write_start = Instant::now();
     if let Some(prefix) = &args.terms {
-        write_term_pngs(&film, prefix, settings.encoding, settings.mode)?;
+        write_term_pngs(
+            &mut outputs,
+            &film,
+            prefix,
+            settings.encoding,
+            settings.mode,
+        )?;
     }
     let write_time = write_start.elapsed();
     let aov_start = Instant::now();
     if let Some(aov) = &args.aov {
-        film::exr::write_aov_with(aov, &film, settings.encoding, args.aov_compression)?;
+        film::exr::write_aov_into(
+            &mut outputs,
+            aov,
+            &film,
+            settings.encoding,
+            args.aov_compression,
+        )?;
     }
+    outputs.commit()?;
     let aov_time = aov_start.elapsed();
     if !args.quiet {
         print_summary(&args.output, &settings, &stats);
@@ -326,14 +366,28 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     let mode = settings.mode;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
         // Terms and AOVs first, the main image last: its existence marks the frame complete.
+        let mut outputs = film::atomic::OutputSet::new();
         if let Some(prefix) = &terms {
-            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding, mode)?;
+            write_term_pngs(
+                &mut outputs,
+                film,
+                &frames::frame_path(prefix, frame),
+                encoding,
+                mode,
+            )?;
         }
         if let Some(aov) = &aov {
             let path = frames::frame_path(aov, frame);
-            film::exr::write_aov_with(&path, film, encoding, aov_compression)?;
+            film::exr::write_aov_into(&mut outputs, &path, film, encoding, aov_compression)?;
         }
-        film::png_out::write_rgb8(path, film.width, film.height, &film.beauty_rgb8(encoding))
+        film::png_out::write_rgb8_into(
+            &mut outputs,
+            path,
+            film.width,
+            film.height,
+            &film.beauty_rgb8(encoding),
+        )?;
+        outputs.commit()
     };
     let mut sized = false;
     let report =
@@ -468,25 +522,34 @@ fn check_film_memory(
     }
 }
 
-/// One PNG per summed component and per light term (no reflected or refracted image in ray
-/// casting, where nothing is reflected or refracted).
+/// One PNG per summed component and per light term, staged in `outputs`. In ray casting
+/// nothing is reflected or refracted and the film keeps no path split: those two images are
+/// written black, row by row.
 fn write_term_pngs(
+    outputs: &mut film::atomic::OutputSet,
     film: &Film,
     prefix: &Path,
     encoding: scene::Encoding,
     mode: Mode,
 ) -> Result<()> {
-    let mut names: Vec<String> = film::COMPONENTS
-        .iter()
-        .filter(|&&c| mode == Mode::Trace || !matches!(c, "reflected" | "refracted"))
-        .map(|s| s.to_string())
-        .collect();
+    let mut names: Vec<String> = film::COMPONENTS.iter().map(|s| s.to_string()).collect();
     for light in &film.light_names {
         for term in ["ambient", "diffuse", "specular"] {
             names.push(format!("{light}.{term}"));
         }
     }
+    let black_row = vec![0u8; 3 * film.width as usize];
     for name in names {
+        if matches!(name.as_str(), "reflected" | "refracted") && film.reflected.is_empty() {
+            debug_assert_eq!(mode, Mode::Cast, "tracing keeps the path split for --terms");
+            let path = PathBuf::from(format!("{}.{name}.png", prefix.display()));
+            outputs.write(&path, |w| {
+                film::png_out::write_rows(w, film.width, film.height, |rows| {
+                    (0..film.height).try_for_each(|_| rows(&black_row))
+                })
+            })?;
+            continue;
+        }
         if let Some(pixels) = film.component(&name) {
             // A light name may hold characters a file name cannot.
             let file_name: String = name
@@ -500,7 +563,14 @@ fn write_term_pngs(
                 })
                 .collect();
             let path = PathBuf::from(format!("{}.{file_name}.png", prefix.display()));
-            film::png_out::write_png(&path, film.width, film.height, &pixels, encoding)?;
+            film::png_out::write_png_into(
+                outputs,
+                &path,
+                film.width,
+                film.height,
+                &pixels,
+                encoding,
+            )?;
         }
     }
     Ok(())

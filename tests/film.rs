@@ -203,12 +203,12 @@ fn aov_buffers_beyond_available_memory_are_refused_before_rendering() {
 }
 
 #[test]
-fn cast_mode_terms_write_no_reflected_or_refracted_image() {
+fn cast_mode_terms_write_black_reflected_and_refracted_images() {
     let dir = TempDir::new("film-cast-terms");
     let out = dir.path("c.png");
     let prefix = dir.path("c");
-    let args = |mode: &'static str| {
-        [
+    let run = |mode: &str| {
+        let r = feny(&[
             "render",
             repo().join("scenes/trace-showcase.ron").to_str().unwrap(),
             "-o",
@@ -216,25 +216,29 @@ fn cast_mode_terms_write_no_reflected_or_refracted_image() {
             "--terms",
             prefix.to_str().unwrap(),
             "--width",
-            "16",
+            "40",
             "--height",
-            "8",
+            "24",
             "-q",
             "--mode",
             mode,
-        ]
-        .map(str::to_owned)
-    };
-    let run = |mode| {
-        let a = args(mode);
-        let r = feny(&a.iter().map(String::as_str).collect::<Vec<_>>());
+        ]);
         assert!(r.status.success(), "{}", r.stderr);
+        let read = |name: &str| {
+            feny::film::png_out::read_rgb8(&dir.path(&format!("c.{name}.png"))).expect(name)
+        };
+        (read("reflected"), read("diffuse"))
     };
-    run("cast");
-    assert!(dir.path("c.diffuse.png").is_file());
-    assert!(!dir.path("c.reflected.png").exists());
-    assert!(!dir.path("c.refracted.png").exists());
-    run("trace");
-    assert!(dir.path("c.reflected.png").is_file());
-    assert!(dir.path("c.refracted.png").is_file());
+    let ((w, h, reflected), (_, _, diffuse)) = run("cast");
+    assert_eq!((w, h), (40, 24));
+    assert!(
+        reflected.iter().all(|&b| b == 0),
+        "nothing is reflected in ray casting"
+    );
+    assert!(diffuse.iter().any(|&b| b > 0));
+    let (traced, _) = run("trace");
+    assert!(
+        traced.2.iter().any(|&b| b > 0),
+        "the mirrors reflect when tracing"
+    );
 }

@@ -4,7 +4,8 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use super::{atomic, encode_rgb8};
+use super::atomic::{self, OutputSet};
+use super::encode_rgb8;
 use crate::error::Result;
 use crate::scene::Encoding;
 
@@ -49,6 +50,31 @@ pub fn write_rows<W: std::io::Write + Send, T>(
     stream.finish().map_err(std::io::Error::other)?;
     writer.finish().map_err(std::io::Error::other)?;
     Ok(result)
+}
+
+/// Stages a linear RGB buffer as an 8-bit PNG at `path` in `outputs` (it appears with the
+/// run's other outputs, at [`OutputSet::commit`]).
+pub fn write_png_into(
+    outputs: &mut OutputSet,
+    path: &Path,
+    width: u32,
+    height: u32,
+    pixels: &[Vec3],
+    encoding: Encoding,
+) -> Result<()> {
+    let bytes = encode_rgb8(pixels, encoding);
+    write_rgb8_into(outputs, path, width, height, &bytes)
+}
+
+/// Stages 8-bit RGB bytes as a PNG at `path` in `outputs`.
+pub fn write_rgb8_into(
+    outputs: &mut OutputSet,
+    path: &Path,
+    width: u32,
+    height: u32,
+    rgb: &[u8],
+) -> Result<()> {
+    outputs.write(path, |w| write_rows(w, width, height, |rows| rows(rgb)))
 }
 
 /// Reads an 8-bit RGB(A) PNG back (for tests and tools): `(width, height, rgb bytes)`.
