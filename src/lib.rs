@@ -50,5 +50,6 @@ pub mod film;
 pub mod relight;
 pub mod frames;
 pub mod throughput;
+pub mod watch;
 
 pub use error::{Error, Result};

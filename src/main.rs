@@ -20,6 +20,9 @@ macro_rules! out {
 }
 
 mod bench_cmd;
+mod cli {
+    pub mod watch;
+}
 
 use feny::error::{Error, Result};
 use feny::film::{self, Film};
@@ -47,6 +50,8 @@ enum Command {
     Relight(RelightArgs),
     /// Measure ray throughput (closest hit, packets, occlusion) on a mesh or a scene's triangles.
     Bench(bench_cmd::BenchArgs),
+    /// Serve a live preview page that re-renders on every save, with passes and relighting.
+    Watch(cli::watch::WatchArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -127,6 +132,7 @@ fn main() -> ExitCode {
         Command::Check { scene } => check_command(&scene),
         Command::Bench(args) => bench_cmd::run(&args),
         Command::Relight(args) => relight_command(&args),
+        Command::Watch(args) => cli::watch::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,19 @@
+//! Sets `cfg(feny_browser)` when Chromium and chromedriver are on PATH, so the `feny watch`
+//! browser tests run there and are reported as ignored, with the reason, elsewhere.
+
+fn main() {
+    println!("cargo::rustc-check-cfg=cfg(feny_browser)");
+    println!("cargo::rerun-if-changed=build.rs");
+    println!("cargo::rerun-if-env-changed=PATH");
+    let paths: Vec<_> = std::env::var_os("PATH")
+        .map(|p| std::env::split_paths(&p).collect())
+        .unwrap_or_default();
+    // Installing a browser changes its directory, which reruns this script.
+    for dir in paths.iter().filter(|d| d.is_dir()) {
+        println!("cargo::rerun-if-changed={}", dir.display());
+    }
+    let found = |name: &str| paths.iter().any(|d| d.join(name).is_file());
+    if found("chromium") && found("chromedriver") {
+        println!("cargo::rustc-cfg=feny_browser");
+    }
+}
