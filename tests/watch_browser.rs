@@ -19,7 +19,7 @@ use watch_support::{Browser, WatchProcess, save};
 fn scene_text(color: &str) -> String {
     format!(
         r#"(
-    settings: (width: 96, height: 60, samples: 2, encoding: Srgb),
+    settings: (width: 97, height: 61, samples: 2, encoding: Srgb),
     ambient: (0.05, 0.05, 0.05),
     entities: [
         [Camera(eye: (0, 1, 5), target: (0, 0.5, 0), fov: 40)],
@@ -84,7 +84,8 @@ fn page_follows_saves_shows_errors_and_relights_exactly() {
     // The first full pass is the renderer's image, byte for byte.
     let first = wait_full_paint(&browser, 0);
     let (w, h, before) = browser.canvas_rgba();
-    assert_eq!((w, h), (96, 60));
+    // An odd pixel count: the kernels work in steps of four pixels.
+    assert_eq!((w, h), (97, 61));
     let (film, encoding) = reference_film(&scene);
     assert_eq!(rgb(&before), film::encode_rgb8(&film.beauty(), encoding));
 
@@ -168,6 +169,11 @@ fn page_follows_saves_shows_errors_and_relights_exactly() {
     let expected = film::encode_rgb8(&feny::relight::relit_beauty(&film, &factors), encoding);
     assert_ne!(expected, film::encode_rgb8(&film.beauty(), encoding));
     assert_eq!(rgb(&relit), expected);
+    // Chromium has WebAssembly SIMD: that was the kernels' sum; the plain-JS one agrees.
+    assert_eq!(browser.eval("return window.feny.useWasm;", json!([])), true);
+    browser.eval("window.feny.useWasm = false; draw();", json!([]));
+    assert_eq!(rgb(&browser.canvas_rgba().2), expected, "JS path");
+    browser.eval("window.feny.useWasm = true; draw();", json!([]));
     assert_eq!(
         browser.eval("return window.feny.lastPaint.id;", json!([])),
         third,
