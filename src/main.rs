@@ -20,6 +20,9 @@ macro_rules! out {
 }
 
 mod bench_cmd;
+mod cli {
+    pub mod watch;
+}
 
 use feny::error::{Error, Result};
 use feny::film::{self, Film};
@@ -47,6 +50,8 @@ enum Command {
     Relight(RelightArgs),
     /// Measure ray throughput (closest hit, packets, occlusion) on a mesh or a scene's triangles.
     Bench(bench_cmd::BenchArgs),
+    /// Serve a live preview page that re-renders on every save, with passes and relighting.
+    Watch(cli::watch::WatchArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -127,6 +132,7 @@ fn main() -> ExitCode {
         Command::Check { scene } => check_command(&scene),
         Command::Bench(args) => bench_cmd::run(&args),
         Command::Relight(args) => relight_command(&args),
+        Command::Watch(args) => cli::watch::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -163,7 +169,31 @@ fn settings_with_overrides(scene: &Scene, args: &RenderArgs) -> Result<Settings>
     Ok(s)
 }
 
+/// The most worker threads `--threads` accepts: far above any machine feny runs on, and low
+/// enough that the thread stacks fit in memory (rayon panics when it cannot spawn them).
+const MAX_THREADS: usize = 256;
+
+/// Checks the arguments that need no scene.
+fn check_render_args(args: &RenderArgs) -> Result<()> {
+    if args.threads > MAX_THREADS {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return Err(Error::Usage(format!(
+            "--threads {}: at most {MAX_THREADS} worker threads (this machine has {cores} cores; 0 uses them all)",
+            args.threads
+        )));
+    }
+    let to_stdout = film::atomic::destination(&args.output)? == film::atomic::Destination::Stdout;
+    if to_stdout && args.stats {
+        return Err(Error::Usage(
+            "--stats prints to standard output, which `-o -` uses for the image; write the image to a file"
+                .into(),
+        ));
+    }
+    Ok(())
+}
+
 fn render_command(args: &RenderArgs) -> Result<()> {
+    check_render_args(args)?;
     if args.frames.is_some() || args.shard.is_some() || feny::frames::is_pattern(&args.output) {
         return sequence_command(args);
     }
@@ -198,29 +228,58 @@ fn render_command(args: &RenderArgs) -> Result<()> {
         threads: args.threads,
         packets: !args.no_packets,
     };
+    // Only what the outputs read is kept for the whole frame; the PNG streams out in bands.
+    let spec = film_spec(&settings, args.terms.is_some(), args.aov.is_some(), None);
+    check_film_memory(&spec, 1, &settings, flat.lights.names.len(), args)?;
     let tiles = u64::from(settings.width.div_ceil(render::TILE))
         * u64::from(settings.height.div_ceil(render::TILE));
     let bar = progress_bar(args.quiet, tiles);
     let tick = |n: u64| bar.inc(n);
-    let (film, stats) = render::render(&flat, &options, Some(&tick));
+    let mut renderer = render::Renderer::new(options);
+    let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+    // Stage every output; they appear together at commit, or (on any error) none does and
+    // the older files stay as they were. The image streams into its staged file as it renders.
+    let mut outputs = film::atomic::OutputSet::new();
+    let mut rendered = None;
+    outputs.write(&args.output, |out| {
+        let stats = film::png_out::write_rows(out, settings.width, settings.height, |rows| {
+            renderer.render_streaming(
+                &flat,
+                &spec,
+                &mut film,
+                Some(&tick),
+                settings.encoding,
+                rows,
+            )
+        })?;
+        rendered = Some(stats);
+        Ok(())
+    })?;
+    let stats = rendered.unwrap_or_default();
     bar.finish_and_clear();
 
     let write_start = Instant::now();
-    film::png_out::write_png(
-        &args.output,
-        film.width,
-        film.height,
-        &film.beauty(),
-        settings.encoding,
-    )?;
     if let Some(prefix) = &args.terms {
-        write_term_pngs(&film, prefix, settings.encoding)?;
+        write_term_pngs(
+            &mut outputs,
+            &film,
+            prefix,
+            settings.encoding,
+            settings.mode,
+        )?;
     }
     let write_time = write_start.elapsed();
     let aov_start = Instant::now();
     if let Some(aov) = &args.aov {
-        film::exr::write_aov_with(aov, &film, settings.encoding, args.aov_compression)?;
+        film::exr::write_aov_into(
+            &mut outputs,
+            aov,
+            &film,
+            settings.encoding,
+            args.aov_compression,
+        )?;
     }
+    outputs.commit()?;
     let aov_time = aov_start.elapsed();
     if !args.quiet {
         print_summary(&args.output, &settings, &stats);
@@ -278,7 +337,16 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
             Error::Usage("the scene has no animation length: give --frames, e.g. `--frames 0..=119`, or set `frames` or `duration` in its settings".into())
         })?,
     };
+    let spec = film_spec(
+        &settings,
+        args.terms.is_some(),
+        args.aov.is_some(),
+        Some(settings.encoding),
+    );
+    // A film being rendered and one being written.
+    check_film_memory(&spec, 2, &settings, scene_light_count(&scene), args)?;
     let options = SequenceOptions {
+        film: spec,
         range,
         shard,
         resume: args.resume,
@@ -301,16 +369,31 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
     let aov = args.aov.clone();
     let aov_compression = args.aov_compression;
     let encoding = settings.encoding;
+    let mode = settings.mode;
     let write = |frame: u32, path: &Path, film: &Film| -> Result<()> {
         // Terms and AOVs first, the main image last: its existence marks the frame complete.
+        let mut outputs = film::atomic::OutputSet::new();
         if let Some(prefix) = &terms {
-            write_term_pngs(film, &frames::frame_path(prefix, frame), encoding)?;
+            write_term_pngs(
+                &mut outputs,
+                film,
+                &frames::frame_path(prefix, frame),
+                encoding,
+                mode,
+            )?;
         }
         if let Some(aov) = &aov {
             let path = frames::frame_path(aov, frame);
-            film::exr::write_aov_with(&path, film, encoding, aov_compression)?;
+            film::exr::write_aov_into(&mut outputs, &path, film, encoding, aov_compression)?;
         }
-        film::png_out::write_png(path, film.width, film.height, &film.beauty(), encoding)
+        film::png_out::write_rgb8_into(
+            &mut outputs,
+            path,
+            film.width,
+            film.height,
+            &film.beauty_rgb8(encoding),
+        )?;
+        outputs.commit()
     };
     let mut sized = false;
     let report =
@@ -371,15 +454,108 @@ fn progress_bar(quiet: bool, tiles: u64) -> indicatif::ProgressBar {
     bar
 }
 
-/// One PNG per summed component and per light term.
-fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Result<()> {
+/// The full-frame buffers the outputs asked for read: `--terms` the term slots (and the path
+/// split when tracing: in ray casting nothing is reflected or refracted), `--aov` every buffer.
+fn film_spec(
+    settings: &Settings,
+    terms: bool,
+    aov: bool,
+    rgb8: Option<scene::Encoding>,
+) -> film::FilmSpec {
+    film::FilmSpec {
+        terms: terms || aov,
+        split: aov || (terms && settings.mode == Mode::Trace),
+        aovs: aov,
+        rgb8,
+    }
+}
+
+/// The number of lights of a scene (what sizes its term slots).
+fn scene_light_count(scene: &Scene) -> usize {
+    scene.world.query::<&scene::Light>().iter().count()
+}
+
+/// Bytes the system can still give this process (`MemAvailable`), if known.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses, before rendering, full-frame buffers (`films` films of `spec`, plus what writing
+/// them takes) that would not fit in the available memory, naming the option that asks for them.
+fn check_film_memory(
+    spec: &film::FilmSpec,
+    films: u64,
+    settings: &Settings,
+    lights: usize,
+    args: &RenderArgs,
+) -> Result<()> {
+    let (w, h) = (settings.width, settings.height);
+    let pixels = u64::from(w) * u64::from(h);
+    let film_bytes = films * spec.bytes(w, h, lights);
+    // Writing: the EXR writer copies every channel once more; a term PNG is summed into one
+    // linear buffer and encoded to 8 bits.
+    let writing = if args.aov.is_some() {
+        spec.bytes(w, h, lights) + 12 * pixels
+    } else if args.terms.is_some() {
+        15 * pixels
+    } else {
+        0
+    };
+    let needed = film_bytes + writing;
+    let option = if args.aov.is_some() {
+        "--aov"
+    } else if args.terms.is_some() {
+        "--terms"
+    } else {
+        "the frame sequence"
+    };
+    match available_memory() {
+        Some(available) if needed > available => Err(Error::Usage(format!(
+            "{option} needs {needed} bytes ({:.1} GiB) of full-frame buffers for {w}×{h} pixels with {lights} light{}, but only {available} bytes ({:.1} GiB) are available; lower --width/--height{}",
+            needed as f64 / f64::from(1u32 << 30),
+            if lights == 1 { "" } else { "s" },
+            available as f64 / f64::from(1u32 << 30),
+            if option.starts_with("--") {
+                format!(" or drop {option}")
+            } else {
+                String::new()
+            }
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// One PNG per summed component and per light term, staged in `outputs`. In ray casting
+/// nothing is reflected or refracted and the film keeps no path split: those two images are
+/// written black, row by row.
+fn write_term_pngs(
+    outputs: &mut film::atomic::OutputSet,
+    film: &Film,
+    prefix: &Path,
+    encoding: scene::Encoding,
+    mode: Mode,
+) -> Result<()> {
     let mut names: Vec<String> = film::COMPONENTS.iter().map(|s| s.to_string()).collect();
     for light in &film.light_names {
         for term in ["ambient", "diffuse", "specular"] {
             names.push(format!("{light}.{term}"));
         }
     }
+    let black_row = vec![0u8; 3 * film.width as usize];
     for name in names {
+        if matches!(name.as_str(), "reflected" | "refracted") && film.reflected.is_empty() {
+            debug_assert_eq!(mode, Mode::Cast, "tracing keeps the path split for --terms");
+            let path = PathBuf::from(format!("{}.{name}.png", prefix.display()));
+            outputs.write(&path, |w| {
+                film::png_out::write_rows(w, film.width, film.height, |rows| {
+                    (0..film.height).try_for_each(|_| rows(&black_row))
+                })
+            })?;
+            continue;
+        }
         if let Some(pixels) = film.component(&name) {
             // A light name may hold characters a file name cannot.
             let file_name: String = name
@@ -393,7 +569,14 @@ fn write_term_pngs(film: &Film, prefix: &Path, encoding: scene::Encoding) -> Res
                 })
                 .collect();
             let path = PathBuf::from(format!("{}.{file_name}.png", prefix.display()));
-            film::png_out::write_png(&path, film.width, film.height, &pixels, encoding)?;
+            film::png_out::write_png_into(
+                outputs,
+                &path,
+                film.width,
+                film.height,
+                &pixels,
+                encoding,
+            )?;
         }
     }
     Ok(())
