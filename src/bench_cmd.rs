@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
-use feny::accel::Kernel;
+use feny::accel::{Kernel, Ray, TriangleBvh, Visits};
 use feny::error::{Error, Result};
 use feny::scene;
 use feny::throughput::{self, BenchCamera, BenchOptions};
@@ -53,6 +53,37 @@ pub struct BenchArgs {
     /// gives the same hits; this is for measuring them.
     #[arg(long)]
     pub kernel: Option<String>,
+    /// Also count, over the frame's rays, the nodes, leaves and triangles one closest-hit
+    /// and one any-hit query visit (a single-ray diagnostic, untimed).
+    #[arg(long)]
+    pub visits: bool,
+}
+
+/// Mean visits per ray of closest-hit (`single`) and any-hit (`occluded1`) queries.
+fn visit_lines(triangles: &[[Vec3; 3]], camera: &throughput::BenchCamera) -> String {
+    use rayon::prelude::*;
+    let bvh = TriangleBvh::build(triangles);
+    let dirs = camera.directions();
+    let org = camera.origin();
+    let mut s = String::new();
+    for (mode, any_hit) in [("single", false), ("occluded1", true)] {
+        let total = dirs
+            .par_iter()
+            .map(|&d| bvh.visits(&Ray::new(org, d), any_hit))
+            .reduce(Visits::default, |a, b| Visits {
+                nodes: a.nodes + b.nodes,
+                leaves: a.leaves + b.leaves,
+                triangles: a.triangles + b.triangles,
+            });
+        let n = dirs.len().max(1) as f64;
+        s += &format!(
+            "visits mode={mode} nodes/ray={:.2} leaves/ray={:.2} tris/ray={:.2}\n",
+            total.nodes as f64 / n,
+            total.leaves as f64 / n,
+            total.triangles as f64 / n
+        );
+    }
+    s
 }
 
 fn kernel_names(kernels: &[Kernel]) -> String {
@@ -148,6 +179,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     );
     out!("{}", report.machine_lines());
     out!("{}", report.table().trim_end());
+    if args.visits {
+        out!("{}", visit_lines(&triangles, &camera).trim_end());
+    }
     Ok(())
 }
 

@@ -282,3 +282,45 @@ fn camera_packets_match_single_and_brute() {
         .collect();
     check(&tris, &rays, &masks).expect("camera rays");
 }
+
+#[test]
+fn visits_count_the_work_of_one_query() {
+    use feny::accel::Visits;
+    // one triangle: a single-leaf tree wrapped in one node
+    let one = [[Vec3::ZERO, Vec3::X, Vec3::Y]];
+    let bvh = TriangleBvh::build(&one);
+    let hit = Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::NEG_Z);
+    let miss = Ray::new(Vec3::new(5.0, 5.0, 1.0), Vec3::NEG_Z);
+    let leaf = Visits {
+        nodes: 1,
+        leaves: 1,
+        triangles: 4,
+    };
+    assert_eq!(bvh.visits(&hit, false), leaf);
+    assert_eq!(bvh.visits(&hit, true), leaf);
+    let none = Visits {
+        nodes: 1,
+        leaves: 0,
+        triangles: 0,
+    };
+    assert_eq!(bvh.visits(&miss, false), none);
+    // a row of 64 triangles along z seen end-on: the closest hit may stop early but visits
+    // at least one leaf; the any-hit query never visits more leaves than the closest one here
+    let row: Vec<[Vec3; 3]> = (0..64)
+        .map(|i| {
+            let z = -(i as f32);
+            [
+                Vec3::new(-1.0, -1.0, z),
+                Vec3::new(1.0, -1.0, z),
+                Vec3::new(0.0, 1.0, z),
+            ]
+        })
+        .collect();
+    let bvh = TriangleBvh::build(&row);
+    let ray = Ray::new(Vec3::new(0.0, 0.0, 10.0), Vec3::NEG_Z);
+    let (closest, any) = (bvh.visits(&ray, false), bvh.visits(&ray, true));
+    assert!(closest.leaves >= 1 && any.leaves >= 1);
+    assert!(any.leaves <= closest.leaves, "{any:?} vs {closest:?}");
+    assert!(closest.nodes >= bvh.stats().max_depth as u64 - 1);
+    assert_eq!(closest.triangles, 4 * closest.leaves);
+}

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use wide::f32x4;
 
 use super::Aabb;
-use super::node::{EMPTY, Node, WIDTH};
+use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
 
 /// Most SAH bins per axis (used for large nodes; small nodes use fewer).
 const MAX_BINS: usize = 32;
@@ -574,6 +574,7 @@ pub(crate) fn collapse<F: FnMut(u32, u32) -> u32>(
         let mut n = Node::empty();
         n.set_box(0, &bin[0].aabb());
         n.child[0] = emit(bin[0].a, bin[0].count);
+        n.leaf_mask = 1;
         nodes.push(n);
         return (nodes, 0);
     }
@@ -641,6 +642,9 @@ fn collapse_rec<F: FnMut(u32, u32) -> u32>(
         let node = &mut nodes[idx];
         node.set_box(k, &bin[ch[k] as usize].aabb());
         node.child[k] = r;
+        if r & LEAF_BIT != 0 {
+            node.leaf_mask |= 1 << k;
+        }
     }
     idx as u32
 }
@@ -652,7 +656,6 @@ pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
     root: u32,
     leaf_cost: F,
 ) -> (usize, f64, usize) {
-    use super::node::LEAF_BIT;
     if root == EMPTY {
         return (0, 0.0, 0);
     }

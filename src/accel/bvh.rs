@@ -238,7 +238,7 @@ impl Bvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet_with::<I, true, _>(
+            traverse_packet_with::<I, true, false, _>(
                 &self.nodes,
                 self.root,
                 &pr,

@@ -15,6 +15,7 @@
 //! AVX-512: this crate has no AVX-512 path (the development machine has no AVX-512 to test
 //! one on); a third `Kernel` variant and `Isa` impl would slot in beside `Avx2`.
 
+use std::cell::Cell;
 use std::sync::OnceLock;
 
 use wide::{f32x4, f32x8};
@@ -117,6 +118,46 @@ impl Isa for Sse2 {
     #[inline(always)]
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
         woop8(r, rel, j)
+    }
+}
+
+thread_local! {
+    /// Node box tests made by [`Counting`] on this thread.
+    static NODE_TESTS: Cell<u64> = const { Cell::new(0) };
+}
+
+/// The portable kernels, counting node tests (for [`super::TriangleBvh::visits`]).
+pub(crate) struct Counting;
+
+impl Counting {
+    /// Node tests counted on this thread since the last call.
+    pub fn take() -> u64 {
+        NODE_TESTS.with(|c| c.replace(0))
+    }
+    #[inline(always)]
+    fn count() {
+        NODE_TESTS.with(|c| c.set(c.get() + 1));
+    }
+}
+
+impl Isa for Counting {
+    #[inline(always)]
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        Self::count();
+        Sse2::node_hit::<OCT>(nr, n, cull)
+    }
+    #[inline(always)]
+    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        Self::count();
+        Sse2::frustum_hit(fr, n, cull)
+    }
+    #[inline(always)]
+    fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        Sse2::lanes_hit(r8, n, i, cull)
+    }
+    #[inline(always)]
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        Sse2::woop8(r, rel, j)
     }
 }
 

@@ -43,7 +43,7 @@ use glam::Vec3;
 
 pub use bvh::Bvh;
 pub use isa::Kernel;
-pub use tri_bvh::TriangleBvh;
+pub use tri_bvh::{TriangleBvh, Visits};
 pub use triangle::{intersect_triangle, is_valid_triangle};
 
 /// Brute-force reference loops over all triangles (used by tests).

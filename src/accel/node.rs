@@ -47,6 +47,8 @@ pub(crate) struct Node {
     pub child: [u32; WIDTH],
     /// Axis along which the children are (roughly) ordered, slot 0 lowest.
     pub axis: u32,
+    /// Bit `i` set = child `i` is a leaf (any-hit queries test those first).
+    pub leaf_mask: u32,
 }
 
 impl Node {
@@ -57,6 +59,7 @@ impl Node {
             planes: [inf, inf, inf, ninf, ninf, ninf],
             child: [EMPTY; WIDTH],
             axis: 0,
+            leaf_mask: 0,
         }
     }
 

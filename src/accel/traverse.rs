@@ -133,6 +133,22 @@ fn traverse_oct<I: Isa, const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut 
             if mask == 0 {
                 break;
             }
+            let mut mask = mask;
+            if !ORDERED {
+                // any hit: the leaves among the children first, a hit there ends the query
+                // without descending (a large occluder high in the tree is found at once)
+                let mut leaves = mask & node.leaf_mask;
+                if leaves != 0 && leaves != mask {
+                    while leaves != 0 {
+                        let i = leaves.trailing_zeros() as usize;
+                        leaves &= leaves - 1;
+                        if leaf(node.child[i], cull) {
+                            return;
+                        }
+                    }
+                    mask &= !node.leaf_mask;
+                }
+            }
             let i0 = mask.trailing_zeros() as usize;
             let rest = mask & (mask - 1);
             if rest == 0 {
@@ -420,14 +436,16 @@ pub(crate) fn traverse_packet<
     cull: &mut [f32; PACKET_LANES],
     leaf: L,
 ) {
-    traverse_packet_with::<Sse2, LANE_TEST, L>(nodes, root, pr, lanes, cull, leaf)
+    traverse_packet_with::<Sse2, LANE_TEST, false, L>(nodes, root, pr, lanes, cull, leaf)
 }
 
-/// [`traverse_packet`] with the kernels `I`.
+/// [`traverse_packet`] with the kernels `I`; with `LEAVES_FIRST` (any-hit queries) the leaf
+/// children of a node are visited before its interior children.
 #[inline(always)]
 pub(crate) fn traverse_packet_with<
     I: Isa,
     const LANE_TEST: bool,
+    const LEAVES_FIRST: bool,
     L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
 >(
     nodes: &[Node],
@@ -485,7 +503,7 @@ pub(crate) fn traverse_packet_with<
             if fm == 0 {
                 break;
             }
-            let mut c = [(0f32, 0u32, 0u32); WIDTH];
+            let mut c = [(0f32, 0f32, 0u32, 0u32); WIDTH];
             let mut k = 0;
             let mut m = fm;
             while m != 0 {
@@ -501,7 +519,13 @@ pub(crate) fn traverse_packet_with<
                 } else {
                     alive
                 };
-                let e = (tn[i], child, lm);
+                // sort key: the entry distance (leaves before everything with LEAVES_FIRST)
+                let key = if LEAVES_FIRST && child & LEAF_BIT != 0 {
+                    f32::NEG_INFINITY
+                } else {
+                    tn[i]
+                };
+                let e = (key, tn[i], child, lm);
                 let mut j = k;
                 while j > 0 && c[j - 1].0 > e.0 {
                     c[j] = c[j - 1];
@@ -514,10 +538,10 @@ pub(crate) fn traverse_packet_with<
                 break;
             }
             for e in c[1..k].iter().rev() {
-                stack.push((e.1, e.0, e.2));
+                stack.push((e.2, e.1, e.3));
             }
-            cur = c[0].1;
-            cur_lanes = c[0].2;
+            cur = c[0].2;
+            cur_lanes = c[0].3;
         }
         // pop
         loop {

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
-use super::isa::{Isa, Kernel, Sse2};
+use super::isa::{Counting, Isa, Kernel, Sse2};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
@@ -27,6 +27,18 @@ pub struct TriangleBvh {
     tri_count: usize,
     stats: BvhStats,
     kernel: Kernel,
+}
+
+/// Work done by one query: interior nodes whose child boxes were tested, leaves reached
+/// and triangle slots tested (4 per leaf block).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Visits {
+    /// Interior nodes tested.
+    pub nodes: u64,
+    /// Leaves reached.
+    pub leaves: u64,
+    /// Triangle slots tested.
+    pub triangles: u64,
 }
 
 /// Closest-hit state of one ray.
@@ -423,7 +435,7 @@ impl TriangleBvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet_with::<I, false, _>(
+            traverse_packet_with::<I, false, false, _>(
                 &self.nodes,
                 self.root,
                 &pr,
@@ -467,7 +479,7 @@ impl TriangleBvh {
         let mut result = 0u32;
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            traverse_packet_with::<I, false, _>(
+            traverse_packet_with::<I, false, true, _>(
                 &self.nodes,
                 self.root,
                 &pr,
@@ -492,6 +504,38 @@ impl TriangleBvh {
             );
         }
         result as u8
+    }
+
+    /// Work done by one single-ray query (a diagnostic; same traversal as [`Self::intersect`]
+    /// for `any_hit = false`, as [`Self::occluded`] for `true`).
+    pub fn visits(&self, ray: &Ray, any_hit: bool) -> Visits {
+        let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
+        let wr = WoopRay::new(ray.origin, ray.dir);
+        let mut cull = cull_of(ray.t_max);
+        let mut v = Visits::default();
+        Counting::take();
+        if any_hit {
+            traverse_with::<Counting, false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
+                v.leaves += 1;
+                let blocks = self.leaf(r);
+                v.triangles += blocks.len() as u64 * 4;
+                blocks
+                    .iter()
+                    .any(|b| leaf_any(b, &wr, ray.t_min, ray.t_max))
+            });
+        } else {
+            let mut best = Closest::new(ray.t_max);
+            traverse_with::<Counting, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
+                v.leaves += 1;
+                for b in self.leaf(r) {
+                    v.triangles += 4;
+                    *c = leaf_closest(b, &wr, ray.t_min, &mut best);
+                }
+                false
+            });
+        }
+        v.nodes = Counting::take();
+        v
     }
 
     /// Closest hit with `t` in `(t_min, t_max)`; among equal `t` the smallest `prim`.
