@@ -316,6 +316,39 @@ fn bench_watch_latency_and_relight() {
         }
     }
 
+    // A save while the full pass renders: that pass stops, and the new first pass appears.
+    let mut during_full = Vec::new();
+    for round in 0..6 {
+        std::thread::sleep(Duration::from_millis(300));
+        let radius = |k: u32| format!("radius: {}", 0.5 + 0.01 * f64::from(k));
+        save(&scene, &text.replace("radius: 0.7", &radius(2 * round)));
+        browser.wait_for(
+            "the first pass",
+            "const p = window.feny.lastPaint; return p && p.id > arguments[0] ? p.id : null;",
+            json!([last]),
+        );
+        // The full pass of that save is now rendering.
+        std::thread::sleep(Duration::from_millis(30));
+        let seen = browser
+            .eval("return window.feny.lastPaint.id;", json!([]))
+            .as_i64()
+            .expect("id");
+        let saved_at = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .expect("clock")
+            .as_secs_f64()
+            * 1e3;
+        save(&scene, &text.replace("radius: 0.7", &radius(2 * round + 1)));
+        let paint = browser.wait_for(
+            "the next save's first pass",
+            "const p = window.feny.lastPaint;
+             return p && p.id > arguments[0] && p.pass === 'coarse' ? p.at : null;",
+            json!([seen]),
+        );
+        during_full.push(paint.as_f64().expect("at") - saved_at);
+        last = wait_full_paint(&browser, seen);
+    }
+
     // Relighting: one slider step at a time, the page's own time for sum + encode + draw.
     let slider = browser.find("#intensity-0");
     let mut relight = Vec::new();
@@ -336,6 +369,12 @@ fn bench_watch_latency_and_relight() {
         latencies.iter().copied().fold(f64::INFINITY, f64::min),
         latencies.iter().copied().fold(0.0, f64::max),
         median(server_side)
+    );
+    println!(
+        "save during a full pass → new first pass drawn: median {:.1} ms (min {:.1}, max {:.1})",
+        median(during_full.clone()),
+        during_full.iter().copied().fold(f64::INFINITY, f64::min),
+        during_full.iter().copied().fold(0.0, f64::max)
     );
     println!(
         "relight per slider move at 800×500: median {:.2} ms (max {:.2}); WebDriver round trip per move {:.1} ms",

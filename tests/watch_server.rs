@@ -203,3 +203,36 @@ fn a_saved_mtl_file_re_renders() {
     assert_eq!(after, film_bytes(&reference_film(&scene)));
     assert_ne!(before, after);
 }
+
+#[test]
+fn a_broken_mesh_file_is_watched_until_it_is_fixed() {
+    let dir = TempDir::new("watch-broken-mesh");
+    let good = "v -1 0 0\nv 1 0 0\nv 0 1.5 0\nf 1 2 3\n";
+    let mesh = dir.write("tri.obj", good);
+    let scene = dir.write(
+        "m.ron",
+        r#"(
+    settings: (width: 32, height: 24),
+    entities: [
+        [Camera(eye: (0, 0.7, 4), target: (0, 0.7, 0), fov: 40)],
+        [Mesh(file: "tri.obj")],
+        [PointLight(position: (0, 1, 4))],
+    ],
+)
+"#,
+    );
+    let watch = WatchProcess::start(&scene);
+    let mut events = Events::open(watch.addr);
+    events.until("a full frame", is_full);
+    save(&mesh, "v -1 0 0\nv 1 0 nope\nf 1 2 3\n");
+    let failed = events.until("an error", |s| !s["error"].is_null());
+    assert!(
+        failed["error"]["headline"]
+            .as_str()
+            .is_some_and(|h| h.contains("tri.obj:2:")),
+        "{failed}"
+    );
+    // Fixing the mesh alone (the scene file is untouched) brings the image back.
+    save(&mesh, good);
+    events.until("the error cleared", |s| s["error"].is_null() && is_full(s));
+}

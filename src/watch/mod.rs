@@ -201,23 +201,33 @@ fn render_loop(
 ) {
     let mut next_id = 0u64;
     let mut saved_at = SystemTime::now();
+    let mut used = files::used_files(scene_path, None);
     loop {
         // Load (or show why not).
         pending.store(false, Ordering::SeqCst);
         match load_scene(scene_path) {
             Err(e) => {
-                watcher.set_files(&files::used_files(scene_path, None));
+                // Keep watching the last good scene's files too: the fix may be in one of them
+                // (a mesh file that is missing or broken).
+                if !used.iter().any(|p| p == scene_path) {
+                    used.push(scene_path.to_path_buf());
+                }
+                watcher.set_files(&used);
                 let view = ErrorView::of(&e);
                 shared.update(|s| s.error = Some(view));
             }
             Ok(scene) => {
-                watcher.set_files(&files::used_files(scene_path, Some(&scene)));
-                // Progressive passes; a newer save skips the rest.
+                used = files::used_files(scene_path, Some(&scene));
+                watcher.set_files(&used);
+                // Progressive passes; a newer save skips those not yet started.
                 for pass in [Pass::Coarse, Pass::Full] {
                     if pending.load(Ordering::SeqCst) {
                         break;
                     }
-                    let frame = Arc::new(render_pass(&scene, pass, threads));
+                    let Some(frame) = render_pass(&scene, pass, threads, pending) else {
+                        break;
+                    };
+                    let frame = Arc::new(frame);
                     next_id += 1;
                     let id = next_id;
                     let ready_ms = epoch_ms(SystemTime::now()) - epoch_ms(saved_at);
