@@ -216,6 +216,8 @@ pub struct Renderer {
     options: RenderOptions,
     scratch: Vec<Mutex<TileScratch>>,
     bands: Vec<Vec<u8>>,
+    /// Once set, tiles not yet started are skipped (the frame is then incomplete).
+    cancel: Option<std::sync::Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl Renderer {
@@ -225,7 +227,16 @@ impl Renderer {
             options,
             scratch: Vec::new(),
             bands: Vec::new(),
+            cancel: None,
         }
+    }
+
+    /// Stops each frame early once `flag` is set: tiles already started finish, the others are
+    /// skipped, and the film is left incomplete (for `feny watch`, which drops a stale frame).
+    #[must_use]
+    pub fn with_cancel(mut self, flag: std::sync::Arc<std::sync::atomic::AtomicBool>) -> Renderer {
+        self.cancel = Some(flag);
+        self
     }
 
     /// Renders a frame into `film`, which is first made to fit the frame and `spec` (its
@@ -305,12 +316,16 @@ impl Renderer {
         };
         let scene_options = &self.options;
         let scratch = &self.scratch;
+        let cancel = self.cancel.as_deref();
         // Renders the tiles of tile rows `rows` into the targets (and `band`).
         let render_rows = |rows: std::ops::Range<u32>, band: Option<&Band>| {
             run(&|| {
                 (rows.start * tiles_x..rows.end * tiles_x)
                     .into_par_iter()
                     .for_each(|tile| {
+                        if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
+                            return;
+                        }
                         let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
                         let slot = rayon::current_thread_index().unwrap_or(0) % scratch.len();
                         // Uncontended: one scratch per worker thread.

@@ -8,9 +8,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use glam::Vec3;
 
-use crate::film::{self, Film};
+use crate::film::{self, Film, FilmSpec};
 use crate::flat::{self, FlatScene};
-use crate::render::{self, RenderOptions, RenderStats};
+use crate::render::{RenderOptions, RenderStats, Renderer};
 use crate::scene::{Encoding, Mode, Scene, Settings};
 use crate::shade;
 
@@ -98,16 +98,13 @@ impl Frame {
 }
 
 /// Renders one pass of `scene` (already animated to its still time): the single call into the
-/// renderer. Returns `None`, without rendering, if `cancel` is set.
-///
-/// The renderer has no cancellation hook yet, so a pass that has started runs to its end; the
-/// watch loop then skips the passes after it. (Unwinding out of the per-tile progress callback
-/// was tried: the worker pool still ran about 80 % of the remaining tiles, each to its end.)
+/// renderer. Returns `None` if `cancel` is set before the pass finishes (the renderer then
+/// skips the tiles it has not started).
 pub fn render_pass(
     scene: &Scene,
     pass: Pass,
     threads: usize,
-    cancel: &AtomicBool,
+    cancel: &Arc<AtomicBool>,
 ) -> Option<Frame> {
     if cancel.load(Ordering::SeqCst) {
         return None;
@@ -119,7 +116,18 @@ pub fn render_pass(
         threads,
         packets: true,
     };
-    let (film, stats) = render::render(&flat, &options, None);
+    // Every term slot and the path split; the page has no use for the AOVs.
+    let spec = FilmSpec {
+        aovs: false,
+        ..FilmSpec::all_terms()
+    };
+    let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+    let stats = Renderer::new(options)
+        .with_cancel(cancel.clone())
+        .render_into(&flat, &spec, &mut film, None);
+    if cancel.load(Ordering::SeqCst) {
+        return None;
+    }
     let lights = light_infos(&flat);
     Some(pack(pass, &scene.settings, settings, lights, &film, stats))
 }
@@ -223,6 +231,15 @@ pub fn encoding_thresholds(encoding: Encoding) -> Vec<f32> {
 mod tests {
     use super::*;
 
+    const SMALL: &str = r#"(
+        entities: [
+            [Camera(eye: (0, 0, 4), target: (0, 0, 0), fov: 40)],
+            [Sphere(radius: 1), Material(diffuse: (0.9, 0.2, 0.1))],
+            [PointLight(position: (2, 3, 4))],
+        ],
+        settings: (width: 40, height: 30),
+    )"#;
+
     #[test]
     fn thresholds_reproduce_encode_channel() {
         for encoding in [Encoding::Direct, Encoding::Srgb] {
@@ -241,20 +258,14 @@ mod tests {
 
     #[test]
     fn a_pass_holds_the_renderers_buffers_unless_cancelled() {
-        let source = r#"(
-            entities: [
-                [Camera(eye: (0, 0, 4), target: (0, 0, 0), fov: 40)],
-                [Sphere(radius: 1), Material(diffuse: (0.9, 0.2, 0.1))],
-                [PointLight(position: (2, 3, 4))],
-            ],
-            settings: (width: 40, height: 30),
-        )"#;
-        let scene = crate::scene::load_str("t.ron".as_ref(), source.to_string()).expect("scene");
-        assert!(render_pass(&scene, Pass::Full, 2, &AtomicBool::new(true)).is_none());
-        let frame = render_pass(&scene, Pass::Full, 2, &AtomicBool::new(false)).expect("frame");
+        let scene = crate::scene::load_str("t.ron".as_ref(), SMALL.to_string()).expect("scene");
+        let cancelled = Arc::new(AtomicBool::new(true));
+        assert!(render_pass(&scene, Pass::Full, 2, &cancelled).is_none());
+        let go = Arc::new(AtomicBool::new(false));
+        let frame = render_pass(&scene, Pass::Full, 2, &go).expect("frame");
         let meshes = flat::build_meshes(&scene);
         let flat = FlatScene::extract(&scene, &meshes, scene.settings);
-        let (film, _) = render::render(&flat, &RenderOptions::default(), None);
+        let (film, _) = crate::render::render(&flat, &RenderOptions::default(), None);
         let mut expected = Vec::new();
         let buffers = (0..film.slots()).flat_map(|s| film.slot(s));
         for v in buffers.chain(&film.reflected).chain(&film.refracted) {
@@ -265,6 +276,20 @@ mod tests {
         assert_eq!(frame.buffers[..], expected[..]);
         assert_eq!(frame.slots(), 6);
         assert_eq!(frame.lights[0].diffuse, Vec3::ONE);
+    }
+
+    #[test]
+    fn a_cancelled_renderer_starts_no_tile() {
+        let scene = crate::scene::load_str("t.ron".as_ref(), SMALL.to_string()).expect("scene");
+        let meshes = flat::build_meshes(&scene);
+        let flat = FlatScene::extract(&scene, &meshes, scene.settings);
+        let spec = FilmSpec::all_terms();
+        let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+        let stats = Renderer::new(RenderOptions::default())
+            .with_cancel(Arc::new(AtomicBool::new(true)))
+            .render_into(&flat, &spec, &mut film, None);
+        assert_eq!(stats.rays.primary, 0);
+        assert!(film.terms.iter().all(|v| *v == Vec3::ZERO));
     }
 
     #[test]

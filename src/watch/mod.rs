@@ -196,7 +196,7 @@ fn render_loop(
     threads: usize,
     shared: &Shared,
     watcher: &files::FileWatcher,
-    pending: &AtomicBool,
+    pending: &Arc<AtomicBool>,
     saved: mpsc::Receiver<SystemTime>,
 ) {
     let mut next_id = 0u64;
@@ -219,7 +219,7 @@ fn render_loop(
             Ok(scene) => {
                 used = files::used_files(scene_path, Some(&scene));
                 watcher.set_files(&used);
-                // Progressive passes; a newer save skips those not yet started.
+                // Progressive passes; a newer save stops the one in progress and skips the rest.
                 for pass in [Pass::Coarse, Pass::Full] {
                     if pending.load(Ordering::SeqCst) {
                         break;
