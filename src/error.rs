@@ -38,8 +38,16 @@ impl Diagnostic {
         message: impl Into<String>,
         label: impl Into<String>,
     ) -> Diagnostic {
-        let start = span.start.min(source.len());
-        let end = span.end.clamp(start, source.len());
+        // Spans from parsers may end inside a multi-byte character (`é`, `½`): widen them to
+        // whole characters, as every slice of `source` (ours and ariadne's) needs.
+        let mut start = span.start.min(source.len());
+        while !source.is_char_boundary(start) {
+            start -= 1;
+        }
+        let mut end = span.end.clamp(start, source.len());
+        while !source.is_char_boundary(end) {
+            end += 1;
+        }
         let (line, column) = line_column(source, start);
         Diagnostic {
             path: path.to_path_buf(),
@@ -81,6 +89,9 @@ impl Diagnostic {
     /// Renders the diagnostic with the source line and a caret, without colour.
     pub fn render(&self) -> String {
         use ariadne::{Config, IndexType, Label, Report, ReportKind, Source};
+        if self.spans_a_long_line() {
+            return self.render_excerpt();
+        }
         let id = self.path.display().to_string();
         let mut report = Report::build(ReportKind::Error, (id.clone(), self.span.clone()))
             .with_config(
@@ -105,6 +116,82 @@ impl Diagnostic {
         body
     }
 }
+
+impl Diagnostic {
+    /// The text of the lines the span touches.
+    fn span_lines(&self) -> &str {
+        let first = self.source[..self.span.start]
+            .rfind('\n')
+            .map_or(0, |i| i + 1);
+        let last = self.source[self.span.end..]
+            .find('\n')
+            .map_or(self.source.len(), |i| self.span.end + i);
+        &self.source[first..last]
+    }
+
+    /// Whether echoing the span's lines whole would flood the terminal (a file of NUL bytes
+    /// is one 16 MB line), or the span covers many lines.
+    fn spans_a_long_line(&self) -> bool {
+        let lines = self.span_lines();
+        lines.len() > MAX_ECHOED_LINE || lines.matches('\n').count() > MAX_ECHOED_LINES
+    }
+
+    /// The diagnostic with a short excerpt of the line around its start, in the layout of
+    /// ariadne's reports: control characters are shown as `�`, and the excerpt is cut to
+    /// [`MAX_ECHOED_LINE`] characters, marked `…` where cut.
+    fn render_excerpt(&self) -> String {
+        let line_start = self.source[..self.span.start]
+            .rfind('\n')
+            .map_or(0, |i| i + 1);
+        let line_end = self.source[self.span.start..]
+            .find('\n')
+            .map_or(self.source.len(), |i| self.span.start + i);
+        let line = &self.source[line_start..line_end];
+        let caret = self.source[line_start..self.span.start].chars().count();
+        let half = MAX_ECHOED_LINE / 2;
+        let skip = caret.saturating_sub(half);
+        let shown: String = line
+            .chars()
+            .skip(skip)
+            .take(MAX_ECHOED_LINE)
+            .map(|c| {
+                if c.is_control() && c != '\t' {
+                    '\u{fffd}'
+                } else {
+                    c
+                }
+            })
+            .collect();
+        let cut_before = if skip > 0 { "…" } else { "" };
+        let cut_after = if line.chars().count() > skip + MAX_ECHOED_LINE {
+            "…"
+        } else {
+            ""
+        };
+        let number = self.line.to_string();
+        let pad = " ".repeat(number.len());
+        let mut out = format!(
+            "Error: {}\n{pad} ╭─[ {}:{}:{} ]\n{pad} │\n{number} │ {cut_before}{shown}{cut_after}\n{pad} │ {}^ {}\n",
+            self.message,
+            self.path.display(),
+            self.line,
+            self.column,
+            " ".repeat(caret - skip + cut_before.chars().count()),
+            self.label
+        );
+        if let Some(help) = &self.help {
+            out += &format!("{pad} │\n{pad} │ Help: {help}\n");
+        }
+        out += &format!("{}╯\n", "─".repeat(pad.len() + 1));
+        out
+    }
+}
+
+/// The longest source line a diagnostic echoes whole (bytes); longer lines are cut around the
+/// error.
+pub const MAX_ECHOED_LINE: usize = 160;
+/// The most lines a diagnostic's span may cover before only its first line is echoed.
+const MAX_ECHOED_LINES: usize = 40;
 
 impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -141,6 +228,72 @@ pub fn byte_offset(source: &str, line: usize, column: usize) -> usize {
         offset += text.len();
     }
     source.len()
+}
+
+/// Reads a whole input file as bytes, refusing what is not a regular file (a FIFO would block
+/// forever, `/dev/zero` never ends) and files over `max_bytes`, both before reading. `what`
+/// names the file in messages ("scene file", "MTL file", ...).
+pub fn read_input_file(path: &Path, what: &str, max_bytes: u64) -> Result<Vec<u8>> {
+    use std::io::Read;
+    let file_error = |message: String| Error::File {
+        path: path.to_path_buf(),
+        message,
+    };
+    let io_error = |e: std::io::Error| file_error(format!("cannot read the {what}: {e}"));
+    // Look before opening: opening a FIFO blocks until something writes to it.
+    let regular = |meta: &std::fs::Metadata| meta.is_file();
+    let not_regular = || {
+        file_error(format!(
+            "the {what} is not a regular file (a folder, device or FIFO cannot be read as one)"
+        ))
+    };
+    if !regular(&std::fs::metadata(path).map_err(io_error)?) {
+        return Err(not_regular());
+    }
+    let file = std::fs::File::open(path).map_err(io_error)?;
+    let meta = file.metadata().map_err(io_error)?;
+    if !regular(&meta) {
+        return Err(not_regular());
+    }
+    if meta.len() > max_bytes {
+        return Err(file_error(format!(
+            "the {what} is {} bytes, more than the {max_bytes} bytes feny reads",
+            meta.len()
+        )));
+    }
+    // The file may grow while we read: read at most one byte past the cap to notice.
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    file.take(max_bytes + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io_error)?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(file_error(format!(
+            "the {what} grew past the {max_bytes} bytes feny reads while it was read"
+        )));
+    }
+    Ok(bytes)
+}
+
+/// Bytes as UTF-8 text; invalid UTF-8 is a located error at the first invalid byte.
+pub fn utf8_text(path: &Path, bytes: Vec<u8>, what: &str) -> Result<String> {
+    match String::from_utf8(bytes) {
+        Ok(text) => Ok(text),
+        Err(e) => {
+            let at = e.utf8_error().valid_up_to();
+            let bad = e.as_bytes()[at];
+            // The valid prefix is unchanged by the lossy conversion, so `at` stays valid.
+            let shown = String::from_utf8_lossy(e.as_bytes()).into_owned();
+            Err(Diagnostic::at_bytes(
+                path,
+                &shown,
+                at..at + 1,
+                format!("the {what} is not UTF-8 text: byte 0x{bad:02x} at offset {at}"),
+                "not UTF-8",
+            )
+            .with_help("save the file as UTF-8")
+            .into())
+        }
+    }
 }
 
 /// Everything that can go wrong in feny, by stage.

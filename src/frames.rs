@@ -59,6 +59,90 @@ impl Shard {
         Ok(Shard { index, count })
     }
 
+    /// `--shard auto` (or `auto/N`): the shard of this task of a Slurm job array
+    /// (`SLURM_ARRAY_TASK_ID` among `SLURM_ARRAY_TASK_MIN`, `_MAX`, `_STEP`, `_COUNT`) or of a
+    /// Kubernetes indexed job (`JOB_COMPLETION_INDEX`, with `N` its completions). `env` looks
+    /// up an environment variable. A layout in which some shard has no task (an array such as
+    /// `--array=1,3,8`, or a task outside the array's step) is refused: its frames would never
+    /// be rendered.
+    pub fn from_env(
+        spec: &str,
+        env: impl Fn(&str) -> Option<String>,
+    ) -> std::result::Result<Shard, String> {
+        let count_given = match spec.strip_prefix("auto") {
+            Some("") => None,
+            Some(rest) => match rest.strip_prefix('/').map(|n| n.trim().parse::<u32>()) {
+                Some(Ok(n)) if n >= 1 => Some(n),
+                _ => {
+                    return Err(format!(
+                        "--shard `{spec}`: expected `auto` or `auto/N` with N >= 1"
+                    ));
+                }
+            },
+            None => return Err(format!("--shard `{spec}` is not `auto`")),
+        };
+        let number =
+            |name: &str| -> std::result::Result<Option<u32>, String> {
+                match env(name) {
+                    None => Ok(None),
+                    Some(v) => v.trim().parse::<u32>().map(Some).map_err(|_| {
+                        format!("--shard auto: {name}=`{v}` is not a whole number >= 0")
+                    }),
+                }
+            };
+        if let Some(id) = number("SLURM_ARRAY_TASK_ID")? {
+            let min = number("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
+            let step = number("SLURM_ARRAY_TASK_STEP")?.unwrap_or(1).max(1);
+            let max = number("SLURM_ARRAY_TASK_MAX")?;
+            let count = number("SLURM_ARRAY_TASK_COUNT")?;
+            let (Some(max), Some(count)) = (max, count) else {
+                return Err("--shard auto: SLURM_ARRAY_TASK_ID is set but SLURM_ARRAY_TASK_MAX or SLURM_ARRAY_TASK_COUNT is not; give --shard K/N".into());
+            };
+            // The tasks are min, min + step, …, max: one per shard, when there are exactly
+            // `count` of them (an array like `1,3,8` has gaps the shards cannot express).
+            let tasks = (max
+                .checked_sub(min)
+                .ok_or("--shard auto: SLURM_ARRAY_TASK_MAX is below SLURM_ARRAY_TASK_MIN")?
+                / step)
+                + 1;
+            if tasks != count || (max - min) % step != 0 {
+                return Err(format!(
+                    "--shard auto: the job array (tasks {min} to {max}, step {step}, {count} tasks) is not evenly spaced, so some frames would belong to no task; submit an array like `--array=0-{}` or `--array={min}-{max}:{step}` with every step present",
+                    count.saturating_sub(1)
+                ));
+            }
+            if id < min || id > max || (id - min) % step != 0 {
+                return Err(format!(
+                    "--shard auto: task {id} is not one of the array's tasks {min}, {}, …, {max}",
+                    min + step
+                ));
+            }
+            if let Some(n) = count_given
+                && n != count
+            {
+                return Err(format!(
+                    "--shard auto/{n}: the job array has {count} tasks, not {n}"
+                ));
+            }
+            return Ok(Shard {
+                index: (id - min) / step,
+                count,
+            });
+        }
+        if let Some(index) = number("JOB_COMPLETION_INDEX")? {
+            let Some(count) = count_given else {
+                return Err("--shard auto: in an indexed job (JOB_COMPLETION_INDEX is set), give the job's completions as `--shard auto/N`".into());
+            };
+            if index >= count {
+                return Err(format!(
+                    "--shard auto/{count}: JOB_COMPLETION_INDEX={index} is not below {count}; N must be the job's completions"
+                ));
+            }
+            return Ok(Shard { index, count });
+        }
+        Err("--shard auto: neither SLURM_ARRAY_TASK_ID nor JOB_COMPLETION_INDEX is set; run it as a task of a Slurm job array or an indexed job, or give --shard K/N".into())
+    }
+
     /// Whether frame `frame` belongs to this shard.
     pub fn owns(&self, frame: u32) -> bool {
         frame % self.count == self.index
@@ -70,6 +154,33 @@ pub fn shard_frames(range: FrameRange, shard: Shard) -> Vec<u32> {
     (range.start..range.end)
         .filter(|&f| shard.owns(f))
         .collect()
+}
+
+/// The frames of `range` whose file of `pattern` does not exist (a frame is complete when its
+/// file exists: files are written whole or not at all).
+pub fn missing_frames(pattern: &Path, range: FrameRange) -> Vec<u32> {
+    (range.start..range.end)
+        .filter(|&f| !frame_path(pattern, f).is_file())
+        .collect()
+}
+
+/// Frame numbers as a compact list of runs, e.g. `3-5,9`, as Slurm's `--array` takes it.
+pub fn compact_list(frames: &[u32]) -> String {
+    let mut out = Vec::new();
+    let mut i = 0;
+    while i < frames.len() {
+        let mut j = i;
+        while j + 1 < frames.len() && frames[j + 1] == frames[j] + 1 {
+            j += 1;
+        }
+        out.push(if i == j {
+            frames[i].to_string()
+        } else {
+            format!("{}-{}", frames[i], frames[j])
+        });
+        i = j + 1;
+    }
+    out.join(",")
 }
 
 /// Whether an output path is a frame pattern (its file name has a run of `#`).
@@ -289,7 +400,10 @@ pub fn default_range(scene: &Scene) -> Option<FrameRange> {
         return Some(r);
     }
     if let Some(d) = s.duration {
-        let end = (f64::from(d) * f64::from(s.fps)).round().max(1.0) as u32;
+        // At most `MAX_FRAMES` (the scene loader refuses longer durations).
+        let end = (f64::from(d) * f64::from(s.fps))
+            .round()
+            .clamp(1.0, f64::from(anim::MAX_FRAMES)) as u32;
         return Some(FrameRange { start: 0, end });
     }
     let last = scene
@@ -299,7 +413,10 @@ pub fn default_range(scene: &Scene) -> Option<FrameRange> {
         .map(|a| a.end_time())
         .fold(0.0f32, f32::max);
     if last > 0.0 {
-        let end = (f64::from(last) * f64::from(s.fps)).ceil() as u32 + 1;
+        let end = (f64::from(last) * f64::from(s.fps))
+            .ceil()
+            .min(f64::from(u32::MAX - 1)) as u32
+            + 1;
         return Some(FrameRange { start: 0, end });
     }
     None
@@ -426,9 +543,7 @@ pub fn write_preview(
     max_width: u32,
     out: &Path,
 ) -> Result<std::result::Result<usize, Vec<u32>>> {
-    let missing: Vec<u32> = (range.start..range.end)
-        .filter(|&f| !frame_path(pattern, f).is_file())
-        .collect();
+    let missing = missing_frames(pattern, range);
     if !missing.is_empty() {
         return Ok(Err(missing));
     }
@@ -510,6 +625,79 @@ mod tests {
         );
         assert!(is_pattern(p));
         assert!(!is_pattern(Path::new("out#/frame.png")));
+    }
+
+    #[test]
+    fn shard_auto_follows_slurm_arrays_and_refuses_gaps() {
+        let slurm = |vars: &'static [(&'static str, &'static str)]| {
+            move |name: &str| {
+                vars.iter()
+                    .find(|(k, _)| *k == name)
+                    .map(|(_, v)| v.to_string())
+            }
+        };
+        // `--array=0-7:2`: tasks 0, 2, 4, 6 are shards 0..4 of 4.
+        let stepped = |id| {
+            let vars: &'static [(&str, &str)] = match id {
+                "4" => &[
+                    ("SLURM_ARRAY_TASK_ID", "4"),
+                    ("SLURM_ARRAY_TASK_MIN", "0"),
+                    ("SLURM_ARRAY_TASK_MAX", "6"),
+                    ("SLURM_ARRAY_TASK_STEP", "2"),
+                    ("SLURM_ARRAY_TASK_COUNT", "4"),
+                ],
+                _ => &[
+                    ("SLURM_ARRAY_TASK_ID", "3"),
+                    ("SLURM_ARRAY_TASK_MIN", "0"),
+                    ("SLURM_ARRAY_TASK_MAX", "6"),
+                    ("SLURM_ARRAY_TASK_STEP", "2"),
+                    ("SLURM_ARRAY_TASK_COUNT", "4"),
+                ],
+            };
+            slurm(vars)
+        };
+        assert_eq!(
+            Shard::from_env("auto", stepped("4")),
+            Ok(Shard { index: 2, count: 4 })
+        );
+        assert!(Shard::from_env("auto", stepped("3")).is_err());
+        // `--array=1-4`: task 4 is the last of 4 shards.
+        let one_based = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "4"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_MAX", "4"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ]);
+        assert_eq!(
+            Shard::from_env("auto", one_based),
+            Ok(Shard { index: 3, count: 4 })
+        );
+        // `--array=1,3,8`: 3 tasks spread over 1..8 leave shards without a task.
+        let gaps = slurm(&[
+            ("SLURM_ARRAY_TASK_ID", "3"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_MAX", "8"),
+            ("SLURM_ARRAY_TASK_STEP", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "3"),
+        ]);
+        assert!(
+            Shard::from_env("auto", gaps)
+                .unwrap_err()
+                .contains("not evenly spaced")
+        );
+        let indexed = slurm(&[("JOB_COMPLETION_INDEX", "5")]);
+        assert_eq!(
+            Shard::from_env("auto/8", indexed),
+            Ok(Shard { index: 5, count: 8 })
+        );
+        assert!(Shard::from_env("auto", slurm(&[("JOB_COMPLETION_INDEX", "5")])).is_err());
+        assert!(Shard::from_env("auto", slurm(&[])).is_err());
+    }
+
+    #[test]
+    fn missing_frames_are_listed_as_runs() {
+        assert_eq!(compact_list(&[3, 4, 5, 9, 11, 12]), "3-5,9,11-12");
+        assert_eq!(compact_list(&[]), "");
     }
 
     #[test]

@@ -20,6 +20,9 @@ macro_rules! out {
 }
 
 mod bench_cmd;
+mod cli {
+    pub mod frames;
+}
 
 use feny::error::{Error, Result};
 use feny::film::{self, Film};
@@ -47,6 +50,8 @@ enum Command {
     Relight(RelightArgs),
     /// Measure ray throughput (closest hit, packets, occlusion) on a mesh or a scene's triangles.
     Bench(bench_cmd::BenchArgs),
+    /// List the frames of a range whose file does not exist yet (`--missing`).
+    Frames(cli::frames::FramesArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -107,8 +112,10 @@ struct RenderArgs {
     /// Skip frames whose output file already exists (complete: files are written atomically).
     #[arg(long)]
     resume: bool,
-    /// Render only frames with `index % N == K` (K in 0..N), e.g.
-    /// `--shard $SLURM_ARRAY_TASK_ID/$SLURM_ARRAY_TASK_COUNT`.
+    /// Render only frames with `index % N == K` (K in 0..N), e.g. `--shard 0/4`. `auto` takes
+    /// K and N from a Slurm job array (`SLURM_ARRAY_TASK_ID`, `_MIN`, `_MAX`, `_STEP`,
+    /// `_COUNT`), refusing arrays that would leave frames unowned; `auto/N` from an indexed
+    /// job's `JOB_COMPLETION_INDEX` with N completions.
     #[arg(long, value_name = "K/N")]
     shard: Option<String>,
     /// After the frames, write an animated PNG preview of the whole range (at most 320 pixels
@@ -127,6 +134,7 @@ fn main() -> ExitCode {
         Command::Check { scene } => check_command(&scene),
         Command::Bench(args) => bench_cmd::run(&args),
         Command::Relight(args) => relight_command(&args),
+        Command::Frames(args) => cli::frames::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -299,6 +307,9 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         ));
     }
     let shard = match &args.shard {
+        Some(s) if s.starts_with("auto") => {
+            Shard::from_env(s, |name| std::env::var(name).ok()).map_err(Error::Usage)?
+        }
         Some(s) => Shard::parse(s).map_err(Error::Usage)?,
         None => Shard::ALL,
     };
@@ -313,6 +324,7 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
             Error::Usage("the scene has no animation length: give --frames, e.g. `--frames 0..=119`, or set `frames` or `duration` in its settings".into())
         })?,
     };
+    feny::anim::check_frame_count(range).map_err(Error::Usage)?;
     let options = SequenceOptions {
         range,
         shard,

@@ -324,8 +324,24 @@ pub struct FrameRange {
     pub end: u32,
 }
 
+/// The most frames one range may hold: 11½ hours at 24 fps. It bounds the frame list a run
+/// builds (a range of 4 billion frames would take 17 GB) and is far above any animation.
+pub const MAX_FRAMES: u32 = 1_000_000;
+
+/// Checks that a range holds at most [`MAX_FRAMES`] frames.
+pub fn check_frame_count(range: FrameRange) -> Result<(), String> {
+    if range.len() > MAX_FRAMES {
+        return Err(format!(
+            "frame range `{range}` has {} frames, more than the {MAX_FRAMES} one run renders; split it into several ranges",
+            range.len()
+        ));
+    }
+    Ok(())
+}
+
 impl FrameRange {
-    /// Parses `A..B` (B excluded), `A..=B` (B included) or a single frame `N`.
+    /// Parses `A..B` (B excluded), `A..=B` (B included) or a single frame `N`, of at most
+    /// [`MAX_FRAMES`] frames, below frame 4294967295 (so that its end is a frame number too).
     pub fn parse(text: &str) -> Result<FrameRange, String> {
         let t = text.trim();
         let number = |s: &str, what: &str| -> Result<u32, String> {
@@ -340,9 +356,12 @@ impl FrameRange {
                     "frame range `{text}` is empty: its end {last} is before its start {start}"
                 ));
             }
-            let end = last
-                .checked_add(1)
-                .ok_or_else(|| format!("frame range `{text}`: the end is too large"))?;
+            let end = last.checked_add(1).ok_or_else(|| {
+                format!(
+                    "frame range `{text}`: the end is too large (the last frame number is {})",
+                    u32::MAX - 1
+                )
+            })?;
             FrameRange { start, end }
         } else if let Some((a, b)) = t.split_once("..") {
             let (start, end) = (number(a, "start")?, number(b, "end")?);
@@ -354,11 +373,15 @@ impl FrameRange {
             FrameRange { start, end }
         } else {
             let n = number(t, "frame")?;
-            FrameRange {
-                start: n,
-                end: n.saturating_add(1),
-            }
+            let end = n.checked_add(1).ok_or_else(|| {
+                format!(
+                    "frame `{text}` is too large: the last frame number is {}",
+                    u32::MAX - 1
+                )
+            })?;
+            FrameRange { start: n, end }
         };
+        check_frame_count(range)?;
         Ok(range)
     }
 

@@ -294,44 +294,156 @@ fn read_error(path: &Path, e: exr::error::Error) -> Error {
     }
 }
 
-/// The light names of an AOV file from its header alone (fast: no pixels are read), in slot
-/// order: the `feny.lights` attribute, else every `<light>.diffuse.R` channel.
-pub fn read_aov_light_names(path: &Path) -> Result<Vec<String>> {
-    let meta = exr::meta::MetaData::read_from_file(path, false).map_err(|e| read_error(path, e))?;
+/// What the header of an AOV file promises, checked against the file before any pixel is
+/// decoded.
+struct CheckedHeader {
+    light_names: Vec<String>,
+}
+
+/// Output bytes per input byte that a compression can reach at most: deflate (ZIP) at most
+/// about 1032:1, EXR's RLE 128 bytes from 2, none 1:1. PIZ's Huffman coder has run-length
+/// codes with no such simple bound: those files are checked against memory only.
+fn max_expansion(compression: exr::compression::Compression) -> Option<u64> {
+    use exr::compression::Compression as C;
+    match compression {
+        C::Uncompressed => Some(1),
+        C::RLE => Some(64),
+        C::ZIP1 | C::ZIP16 => Some(1032),
+        _ => None,
+    }
+}
+
+/// Bytes the system can still give this process (`MemAvailable` of `/proc/meminfo`), if known.
+fn available_memory() -> Option<u64> {
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Reads and checks the header of an AOV file: a regular file; its light names (the
+/// `feny.lights` attribute, else every `<light>.diffuse.R` channel) each with the nine
+/// channels of its terms; decoded pixels no larger than the file's compression can expand
+/// to; the decoded channels and the film fitting in the memory that is available.
+fn check_header(path: &Path, file: impl std::io::Read, file_size: u64) -> Result<CheckedHeader> {
+    let meta =
+        exr::meta::MetaData::read_from_buffered(file, false).map_err(|e| read_error(path, e))?;
     let header = meta
         .headers
         .first()
         .ok_or_else(|| not_feny(path, "no image part".into()))?;
-    Ok(
-        match header.own_attributes.other.get(&text(LIGHTS_ATTRIBUTE)) {
-            Some(AttributeValue::TextVector(names)) => names
+    let channel_names: HashSet<String> = header
+        .channels
+        .list
+        .iter()
+        .map(|c| String::from_utf8_lossy(c.name.as_slice()).into_owned())
+        .collect();
+    let light_names: Vec<String> = match header.own_attributes.other.get(&text(LIGHTS_ATTRIBUTE)) {
+        Some(AttributeValue::TextVector(names)) => names
+            .iter()
+            .map(|t| String::from_utf8_lossy(t.as_slice()).into_owned())
+            .collect(),
+        _ => {
+            let mut names: Vec<String> = channel_names
                 .iter()
-                .map(|t| String::from_utf8_lossy(t.as_slice()).into_owned())
-                .collect(),
-            _ => header
-                .channels
-                .list
-                .iter()
-                .filter_map(|c| {
-                    String::from_utf8_lossy(c.name.as_slice())
-                        .strip_suffix(".diffuse.R")
-                        .map(str::to_string)
-                })
-                .collect(),
-        },
-    )
+                .filter_map(|c| c.strip_suffix(".diffuse.R").map(str::to_string))
+                .collect();
+            names.sort();
+            names
+        }
+    };
+    // Every listed light must have its channels: a header cannot make us allocate term
+    // buffers for lights the file does not hold.
+    for light in &light_names {
+        for (term, _) in LIGHT_TERMS {
+            for c in RGB {
+                let name = format!("{light}.{term}.{c}");
+                if !channel_names.contains(&name) {
+                    return Err(not_feny(
+                        path,
+                        format!(
+                            "the header lists {} light(s), but light `{light}` has no channel `{name}`",
+                            light_names.len()
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let (width, height) = (header.layer_size.0 as u64, header.layer_size.1 as u64);
+    let pixels = width.saturating_mul(height);
+    let decoded: u64 = header
+        .channels
+        .list
+        .iter()
+        .map(|c| u64::from(c.sample_type.bytes_per_sample() as u32))
+        .sum::<u64>()
+        .saturating_mul(pixels);
+    if let Some(ratio) = max_expansion(header.compression)
+        && decoded > file_size.saturating_mul(ratio).saturating_add(1 << 16)
+    {
+        return Err(not_feny(
+            path,
+            format!(
+                "its header promises {width} × {height} pixels, {decoded} bytes of channels, but the {file_size}-byte file cannot hold that much with {:?} compression",
+                header.compression
+            ),
+        ));
+    }
+    // The decoded channels, plus the film built from them (12 bytes per pixel per buffer).
+    let buffers = shade::slot_count(light_names.len()) as u64 + 6;
+    let needed = decoded.saturating_add(pixels.saturating_mul(12).saturating_mul(buffers));
+    if let Some(available) = available_memory()
+        && needed > available
+    {
+        return Err(not_feny(
+            path,
+            format!(
+                "reading its {width} × {height} pixels needs {needed} bytes of memory, more than the {available} available"
+            ),
+        ));
+    }
+    Ok(CheckedHeader { light_names })
+}
+
+/// The light names of an AOV file from its header alone (fast: no pixels are read), in slot
+/// order: the `feny.lights` attribute, else every `<light>.diffuse.R` channel.
+pub fn read_aov_light_names(path: &Path) -> Result<Vec<String>> {
+    // The header alone: the file is checked as `read_input_file` would, but not read whole.
+    let meta =
+        std::fs::metadata(path).map_err(|e| Error::io(path, "cannot read the EXR file", e))?;
+    if !meta.is_file() {
+        return Err(not_feny(path, "not a regular file".into()));
+    }
+    let file =
+        std::fs::File::open(path).map_err(|e| Error::io(path, "cannot read the EXR file", e))?;
+    Ok(check_header(path, std::io::BufReader::new(file), meta.len())?.light_names)
+}
+
+/// The largest EXR file `feny relight` reads (bytes).
+pub const MAX_EXR_BYTES: u64 = 16 << 30;
+
+/// An EXR file's bytes: a regular file of at most [`MAX_EXR_BYTES`], or an error.
+fn read_exr_file(path: &Path) -> Result<Vec<u8>> {
+    crate::error::read_input_file(path, "EXR file", MAX_EXR_BYTES)
 }
 
 /// Reads an EXR written by [`write_aov`]. Other EXR files are refused with a message naming
 /// the first missing channel.
 pub fn read_aov(path: &Path) -> Result<AovFile> {
+    read_aov_bytes(path, &read_exr_file(path)?)
+}
+
+/// [`read_aov`] of a file's bytes; `path` names it in messages.
+pub fn read_aov_bytes(path: &Path, bytes: &[u8]) -> Result<AovFile> {
+    check_header(path, bytes, bytes.len() as u64)?;
     let image = exr::prelude::read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .first_valid_layer()
         .all_attributes()
-        .from_file(path)
+        .from_buffered(std::io::Cursor::new(bytes))
         .map_err(|e| read_error(path, e))?;
     let layer = &image.layer_data;
     let (width, height) = (layer.size.0, layer.size.1);

@@ -28,29 +28,52 @@ pub struct MeshAsset {
     pub degenerate_skipped: usize,
 }
 
+/// The largest OBJ text feny reads (bytes, after decompression): tobj keeps several copies
+/// of what it parses, so this bounds the loader's memory to a few GiB.
+pub const MAX_MESH_BYTES: u64 = 512 << 20;
+/// The largest MTL file feny reads (bytes): materials are a few lines each.
+pub const MAX_MTL_BYTES: u64 = 16 << 20;
+
 /// Reads an OBJ file (or `.obj.gz`) with its MTL library.
 pub fn load_obj(path: &Path) -> Result<MeshAsset> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, "cannot read the mesh file", e))?;
-    let text = if path.extension().is_some_and(|e| e == "gz") {
-        let mut out = String::new();
+    let bytes = crate::error::read_input_file(path, "mesh file", MAX_MESH_BYTES)?;
+    let bytes = if path.extension().is_some_and(|e| e == "gz") {
+        let mut out = Vec::new();
+        // A small .gz can expand to any size: stop one byte past the cap.
         flate2::read::GzDecoder::new(&bytes[..])
-            .read_to_string(&mut out)
+            .take(MAX_MESH_BYTES + 1)
+            .read_to_end(&mut out)
             .map_err(|e| Error::io(path, "cannot decompress the mesh file", e))?;
+        if out.len() as u64 > MAX_MESH_BYTES {
+            return Err(Error::File {
+                path: path.to_path_buf(),
+                message: format!(
+                    "the mesh file decompresses to more than the {MAX_MESH_BYTES} bytes feny reads"
+                ),
+            });
+        }
         out
     } else {
-        String::from_utf8(bytes).map_err(|_| Error::File {
-            path: path.to_path_buf(),
-            message: "the mesh file is not UTF-8 text: is it really a Wavefront OBJ file?".into(),
-        })?
+        bytes
     };
+    let text = crate::error::utf8_text(path, bytes, "mesh file")?;
     parse_obj(path, &text)
 }
 
 /// Parses OBJ text; `path` locates the MTL files and names the file in errors.
 pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
-    // First our own pass over `v` and `f` lines: tobj reports malformed lines without a line
-    // number, and accepts NaN coordinates, so we find those here with their line.
+    // First our own pass over every line tobj parses, mirroring its rules: tobj reports
+    // malformed lines without a line number (and accepts NaN coordinates), so we find those
+    // here with their line and column. After this pass tobj cannot fail on the OBJ text.
     check_obj_lines(path, text)?;
+    // tobj takes `#` as a comment only at the start of a line; we allow one after the values.
+    let stripped;
+    let text = if text.contains('#') {
+        stripped = strip_value_comments(text);
+        stripped.as_str()
+    } else {
+        text
+    };
 
     let options = tobj::LoadOptions {
         triangulate: true,
@@ -59,14 +82,29 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
         ignore_lines: true,
     };
     let base = path.parent().unwrap_or(Path::new("."));
-    let (models, materials) = tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl| {
-        tobj::load_mtl(base.join(mtl))
-    })
-    .map_err(|e| Error::File {
+    // An MTL file that is missing is not fatal (the scene's default material is used); one
+    // that is malformed, too large or not a regular file is, with its location.
+    let mtl_error: std::cell::RefCell<Option<Error>> = std::cell::RefCell::new(None);
+    let loaded = tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl| {
+        let file = base.join(mtl);
+        if mtl_error.borrow().is_some() || !file.exists() {
+            return Err(tobj::LoadError::OpenFileFailed);
+        }
+        match load_mtl(&file) {
+            Ok(result) => result,
+            Err(e) => {
+                *mtl_error.borrow_mut() = Some(e);
+                Err(tobj::LoadError::MaterialParseError)
+            }
+        }
+    });
+    if let Some(e) = mtl_error.into_inner() {
+        return Err(e);
+    }
+    let (models, materials) = loaded.map_err(|e| Error::File {
         path: path.to_path_buf(),
         message: format!("cannot parse the OBJ file: {e}"),
     })?;
-    // A missing or broken MTL file is not fatal: the scene's default material is used.
     let materials = materials.unwrap_or_default();
 
     let mut asset = MeshAsset {
@@ -171,95 +209,370 @@ fn parse_vec3(s: &str) -> Option<Vec3> {
     (v.len() == 3).then(|| Vec3::new(v[0], v[1], v[2]))
 }
 
-/// Checks every `v` and `f` line: numbers parse, coordinates are finite, face indices refer to
-/// vertices that exist. Errors carry the line and the offending token.
+/// The byte range of `token`, a slice of `line`, which starts at byte `line_start` of the
+/// text.
+fn token_span(line: &str, line_start: usize, token: &str) -> std::ops::Range<usize> {
+    let start = line_start + (token.as_ptr() as usize - line.as_ptr() as usize);
+    start..start + token.len()
+}
+
+/// A located mesh or MTL error.
+fn located(
+    path: &Path,
+    text: &str,
+    at: std::ops::Range<usize>,
+    message: String,
+    label: &str,
+) -> Error {
+    Diagnostic::at_bytes(path, text, at, message, label).into()
+}
+
+/// The part of an OBJ value line before a `#` comment.
+fn before_comment(line: &str) -> &str {
+    line.split('#').next().unwrap_or("")
+}
+
+/// OBJ text with `#` comments removed from the value lines (`v`, `vt`, `vn`, `f`, `l`), the
+/// only lines whose comments tobj would read as values.
+fn strip_value_comments(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for line in text.split_inclusive('\n') {
+        let first = line.split_whitespace().next();
+        if matches!(first, Some("v" | "vt" | "vn" | "f" | "l")) && line.contains('#') {
+            out.push_str(before_comment(line));
+            out.push('\n');
+        } else {
+            out.push_str(line);
+        }
+    }
+    out
+}
+
+/// Checks every line tobj would reject (or accept wrongly), mirroring its rules, so that each
+/// problem is reported with its line and column: `v x y z [w | r g b]` with finite numbers and
+/// `w != 0`, `vt u v`, `vn x y z`, face and line corners `v[/vt][/vn]` that name elements defined
+/// before the line, faces of at least three corners, vertex colours on all vertices or none,
+/// and `usemtl` with a name.
 fn check_obj_lines(path: &Path, text: &str) -> Result<()> {
-    let mut vertices: i64 = 0;
+    // Elements defined so far: positions, texture coordinates, normals, coloured vertices.
+    let (mut positions, mut texcoords, mut normals) = (0i64, 0i64, 0i64);
+    let mut coloured: Option<bool> = None;
     let mut offset = 0usize;
     for line in text.split_inclusive('\n') {
         let line_start = offset;
         offset += line.len();
-        let content = line.split('#').next().unwrap_or("");
+        let content = before_comment(line);
         let mut tokens = content.split_whitespace();
-        let token_span = |token: &str| {
-            // Tokens are slices of `line`, so their address gives their byte offset.
-            let start = line_start + (token.as_ptr() as usize - line.as_ptr() as usize);
-            start..start + token.len()
+        let Some(keyword) = tokens.next() else {
+            continue;
         };
-        match tokens.next() {
-            Some("v") => {
-                let coords: Vec<&str> = tokens.take(3).collect();
-                if coords.len() < 3 {
-                    let at = line_start..line_start + content.trim_end().len();
-                    return Err(Diagnostic::at_bytes(
-                        path,
-                        text,
-                        at,
-                        "a vertex needs three coordinates",
-                        "expected `v x y z`",
-                    )
-                    .into());
-                }
-                for c in coords {
-                    match c.parse::<f32>() {
-                        Ok(x) if x.is_finite() => {}
-                        Ok(_) => {
-                            return Err(Diagnostic::at_bytes(
-                                path,
-                                text,
-                                token_span(c),
-                                format!("vertex coordinate `{c}` is not finite"),
-                                "NaN or infinite coordinate",
-                            )
-                            .into());
-                        }
-                        Err(_) => {
-                            return Err(Diagnostic::at_bytes(
-                                path,
-                                text,
-                                token_span(c),
-                                format!("vertex coordinate `{c}` is not a number"),
-                                "expected a number",
-                            )
-                            .into());
-                        }
-                    }
-                }
-                vertices += 1;
+        let span = |token: &str| token_span(line, line_start, token);
+        let whole_line = line_start..line_start + content.trim_end().len();
+        let number = |token: &str, what: &str| -> Result<f32> {
+            match token.parse::<f32>() {
+                Ok(x) if x.is_finite() => Ok(x),
+                Ok(_) => Err(located(
+                    path,
+                    text,
+                    span(token),
+                    format!("{what} `{token}` is not finite"),
+                    "NaN or infinite value",
+                )),
+                Err(_) => Err(located(
+                    path,
+                    text,
+                    span(token),
+                    format!("{what} `{token}` is not a number"),
+                    "expected a number",
+                )),
             }
-            Some("f") => {
-                let corners: Vec<&str> = tokens.collect();
-                if corners.len() < 3 {
-                    let at = line_start..line_start + content.trim_end().len();
-                    return Err(Diagnostic::at_bytes(
-                        path,
-                        text,
-                        at,
-                        "a face needs at least three corners",
-                        "expected `f a b c`",
-                    )
-                    .into());
+        };
+        let values: Vec<&str> = tokens.collect();
+        // `needed` numbers after the keyword, else an error naming the expected form.
+        let count = |needed: usize, form: &str, what: &str| -> Result<()> {
+            if values.len() < needed {
+                return Err(located(
+                    path,
+                    text,
+                    whole_line.clone(),
+                    format!("{what} needs {needed} numbers"),
+                    &format!("expected `{form}`"),
+                ));
+            }
+            Ok(())
+        };
+        match keyword {
+            "v" => {
+                count(3, "v x y z", "a vertex")?;
+                let mut xyz = [0.0f32; 3];
+                for (c, token) in xyz.iter_mut().zip(&values) {
+                    *c = number(token, "vertex coordinate")?;
                 }
-                for c in corners {
-                    let index = c.split('/').next().unwrap_or("");
-                    let valid = match index.parse::<i64>() {
-                        Ok(i) if i > 0 => i <= vertices,
-                        Ok(i) if i < 0 => -i <= vertices,
-                        _ => false,
-                    };
-                    if !valid {
-                        return Err(Diagnostic::at_bytes(
+                let has_colour = match &values[3..] {
+                    [] => false,
+                    [w] => {
+                        let w_value = number(w, "vertex weight")?;
+                        if w_value == 0.0 {
+                            return Err(located(
+                                path,
+                                text,
+                                span(w),
+                                "vertex weight `w` is 0 (the coordinates are divided by it)".into(),
+                                "w must not be 0",
+                            ));
+                        }
+                        if xyz.iter().any(|c| !(c / w_value).is_finite()) {
+                            return Err(located(
+                                path,
+                                text,
+                                span(w),
+                                format!("dividing the coordinates by w = `{w}` overflows"),
+                                "too small a weight",
+                            ));
+                        }
+                        false
+                    }
+                    [r, g, b] => {
+                        for c in [r, g, b] {
+                            number(c, "vertex colour")?;
+                        }
+                        true
+                    }
+                    _ => {
+                        return Err(located(
                             path,
                             text,
-                            token_span(c),
+                            whole_line,
                             format!(
-                                "face corner `{c}` does not name one of the {vertices} vertices defined before this line"
+                                "a vertex has 3 coordinates, then a weight or 3 colour values, not {} values",
+                                values.len()
                             ),
-                            "vertex index out of range",
-                        )
-                        .with_help("OBJ indices start at 1 (negative ones count back from the last vertex)")
-                        .into());
+                            "expected `v x y z`, `v x y z w` or `v x y z r g b`",
+                        ));
                     }
+                };
+                if *coloured.get_or_insert(has_colour) != has_colour {
+                    return Err(located(
+                        path,
+                        text,
+                        whole_line,
+                        "some vertices have colours and others not".into(),
+                        if has_colour {
+                            "this vertex has a colour, earlier ones none"
+                        } else {
+                            "this vertex has no colour, earlier ones do"
+                        },
+                    ));
+                }
+                positions += 1;
+            }
+            "vt" => {
+                count(2, "vt u v", "a texture coordinate")?;
+                for token in &values[..2] {
+                    number(token, "texture coordinate")?;
+                }
+                texcoords += 1;
+            }
+            "vn" => {
+                count(3, "vn x y z", "a normal")?;
+                for token in &values[..3] {
+                    number(token, "normal component")?;
+                }
+                normals += 1;
+            }
+            "f" | "l" => {
+                let (needed, form, what) = if keyword == "f" {
+                    (3, "f a b c", "a face needs at least three corners")
+                } else {
+                    (1, "l a b", "a line needs a vertex")
+                };
+                if values.len() < needed {
+                    return Err(located(
+                        path,
+                        text,
+                        whole_line,
+                        what.into(),
+                        &format!("expected `{form}`"),
+                    ));
+                }
+                for corner in &values {
+                    check_corner(
+                        path,
+                        text,
+                        span(corner),
+                        corner,
+                        [positions, texcoords, normals],
+                    )?;
+                }
+            }
+            "usemtl" => {
+                // tobj takes the name after the first space.
+                let name = content.split_once(' ').map_or("", |(_, n)| n.trim());
+                if name.is_empty() {
+                    return Err(located(
+                        path,
+                        text,
+                        whole_line,
+                        "`usemtl` needs a material name".into(),
+                        "expected `usemtl NAME`",
+                    ));
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
+/// Checks one face corner `v`, `v/vt`, `v//vn` or `v/vt/vn` against the counts of positions,
+/// texture coordinates and normals defined so far.
+fn check_corner(
+    path: &Path,
+    text: &str,
+    at: std::ops::Range<usize>,
+    corner: &str,
+    defined: [i64; 3],
+) -> Result<()> {
+    const KINDS: [&str; 3] = ["vertices", "texture coordinates", "normals"];
+    let parts: Vec<&str> = corner.split('/').collect();
+    if parts.len() > 3 || parts[0].is_empty() {
+        return Err(located(
+            path,
+            text,
+            at,
+            format!("face corner `{corner}` is not of the form v, v/vt, v//vn or v/vt/vn"),
+            "malformed corner",
+        ));
+    }
+    for (k, part) in parts.iter().enumerate() {
+        if part.is_empty() {
+            continue;
+        }
+        let valid = match part.parse::<i64>() {
+            Ok(i) if i > 0 => i <= defined[k],
+            Ok(i) if i < 0 => i.checked_neg().is_some_and(|n| n <= defined[k]),
+            _ => false,
+        };
+        if !valid {
+            return Err(Diagnostic::at_bytes(
+                path,
+                text,
+                at,
+                format!(
+                    "face corner `{corner}` does not name one of the {} {} defined before this line",
+                    defined[k], KINDS[k]
+                ),
+                "index out of range",
+            )
+            .with_help("OBJ indices start at 1 (negative ones count back from the last element)")
+            .into());
+        }
+    }
+    Ok(())
+}
+
+/// Reads and parses an MTL file, after checking every line tobj parses (it panics on a colour
+/// with fewer than three numbers, and reports other problems without a line).
+fn load_mtl(path: &Path) -> Result<tobj::MTLLoadResult> {
+    let bytes = crate::error::read_input_file(path, "MTL file", MAX_MTL_BYTES)?;
+    let text = crate::error::utf8_text(path, bytes, "MTL file")?;
+    parse_mtl(path, &text)
+}
+
+/// Parses MTL text (checked line by line first); `path` names it in errors. The inner result
+/// is tobj's, whose errors the OBJ loader treats as "no materials".
+pub fn parse_mtl(path: &Path, text: &str) -> Result<tobj::MTLLoadResult> {
+    check_mtl_lines(path, text)?;
+    Ok(tobj::load_mtl_buf(&mut text.as_bytes()))
+}
+
+/// Checks the MTL lines tobj parses, with its rules: `newmtl NAME`; `Ka`/`Kd`/`Ks`/`Ke` with
+/// three numbers; `Ns`/`Ni`/`d` with a number; `illum` with a whole number 0–255; texture
+/// maps with a file name.
+pub fn check_mtl_lines(path: &Path, text: &str) -> Result<()> {
+    let mut offset = 0usize;
+    for line in text.split_inclusive('\n') {
+        let line_start = offset;
+        offset += line.len();
+        let mut tokens = line.split_whitespace();
+        let Some(keyword) = tokens.next() else {
+            continue;
+        };
+        let values: Vec<&str> = tokens.collect();
+        let span = |token: &str| token_span(line, line_start, token);
+        let trimmed = line.trim_end();
+        let whole_line = line_start..line_start + trimmed.len();
+        let missing = |form: &str, what: String| -> Error {
+            located(
+                path,
+                text,
+                whole_line.clone(),
+                what,
+                &format!("expected `{form}`"),
+            )
+        };
+        let number = |token: &str| -> Result<()> {
+            match token.parse::<f32>() {
+                Ok(x) if x.is_finite() => Ok(()),
+                _ => Err(located(
+                    path,
+                    text,
+                    span(token),
+                    format!("`{keyword}` value `{token}` is not a finite number"),
+                    "expected a number",
+                )),
+            }
+        };
+        match keyword {
+            "newmtl" if values.is_empty() => {
+                return Err(missing(
+                    "newmtl NAME",
+                    "`newmtl` needs a material name".into(),
+                ));
+            }
+            "Ka" | "Kd" | "Ks" | "Ke" => {
+                if values.len() < 3 {
+                    return Err(missing(
+                        &format!("{keyword} r g b"),
+                        format!(
+                            "`{keyword}` needs three numbers (r g b), not {}",
+                            values.len()
+                        ),
+                    ));
+                }
+                values[..3].iter().try_for_each(|v| number(v))?;
+            }
+            "Ns" | "Ni" | "d" => match values.first() {
+                None => {
+                    return Err(missing(
+                        &format!("{keyword} value"),
+                        format!("`{keyword}` needs a number"),
+                    ));
+                }
+                Some(v) => number(v)?,
+            },
+            "illum" => match values.first() {
+                None => return Err(missing("illum N", "`illum` needs a whole number".into())),
+                Some(v) if v.parse::<u8>().is_err() => {
+                    return Err(located(
+                        path,
+                        text,
+                        span(v),
+                        format!("`illum` value `{v}` is not a whole number from 0 to 255"),
+                        "expected an illumination model number",
+                    ));
+                }
+                Some(_) => {}
+            },
+            "map_Ka" | "map_Kd" | "map_Ks" | "map_Bump" | "map_bump" | "map_Ns" | "map_ns"
+            | "map_NS" | "bump" | "map_d" => {
+                // tobj takes the file name from a fixed byte position after the keyword.
+                let rest = trimmed.trim_start().get(keyword.len()..).map(str::trim);
+                if rest.is_none_or(str::is_empty) {
+                    return Err(missing(
+                        &format!("{keyword} FILE"),
+                        format!("`{keyword}` needs a texture file name"),
+                    ));
                 }
             }
             _ => {}

@@ -50,10 +50,13 @@ pub struct Scene {
     pub world: hecs::World,
 }
 
+/// The largest scene file feny reads (bytes): scene files describe, meshes hold geometry.
+pub const MAX_SCENE_BYTES: u64 = 64 << 20;
+
 /// Reads and loads a scene file.
 pub fn load(path: &Path) -> Result<Scene> {
-    let source = std::fs::read_to_string(path)
-        .map_err(|e| Error::io(path, "cannot read the scene file", e))?;
+    let bytes = crate::error::read_input_file(path, "scene file", MAX_SCENE_BYTES)?;
+    let source = crate::error::utf8_text(path, bytes, "scene file")?;
     load_str(path, source)
 }
 
@@ -73,7 +76,11 @@ pub fn parse(path: &Path, source: &str) -> Result<SceneFile> {
 }
 
 /// Loads a scene from text; `path` names it in errors and anchors relative mesh paths.
-pub fn load_str(path: &Path, source: String) -> Result<Scene> {
+pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
+    // A byte-order mark (some Windows editors write one) is not part of the text.
+    if source.starts_with('\u{feff}') {
+        source.drain(..'\u{feff}'.len_utf8());
+    }
     let file = parse(path, &source)?;
     let mut spawner = Spawner::new(path, &source, &file);
     let mut world = hecs::World::new();
@@ -603,6 +610,24 @@ fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
                 .with_help("lower width and height (at most 16384 × 16384 pixels)")
                 .into(),
         );
+    }
+    if let Some(duration) = s.duration {
+        let frames = f64::from(duration) * f64::from(s.fps);
+        if frames.round() > f64::from(crate::anim::MAX_FRAMES) {
+            return Err(Diagnostic::at_bytes(
+                path,
+                source,
+                at("duration"),
+                format!(
+                    "a duration of {duration:?} s at {:?} fps is more than the {} frames one run renders",
+                    s.fps,
+                    crate::anim::MAX_FRAMES
+                ),
+                "this setting",
+            )
+            .with_help("shorten the duration, or give `frames`")
+            .into());
+        }
     }
     if s.samples == 0 {
         return Err(Diagnostic::at_bytes(
