@@ -1,8 +1,8 @@
 //! `feny watch`: re-render a scene on every save and show it in a browser page.
 //!
 //! Three threads share one [`Shared`] state: the file watcher marks a save, the render loop
-//! loads the scene and renders a coarse pass, then the full one (a newer save skips what is
-//! left), and the HTTP server streams each new state to the page as a server-sent event. The
+//! loads the scene and renders a coarse pass, then the full one (a newer save stops the pass in
+//! progress and skips the rest), and the HTTP server streams each new state to the page as a server-sent event. The
 //! page fetches the term buffers of each frame and sums them itself, so a light can be
 //! recoloured there without a new render.
 //!
