@@ -2,11 +2,12 @@
 //!
 //! Three threads share one [`Shared`] state: the file watcher marks a save, the render loop
 //! loads the scene and renders a coarse pass, then the full one (a newer save stops the pass in
-//! progress and skips the rest), and the HTTP server streams each new state to the page as a server-sent event. The
-//! page fetches the term buffers of each frame and sums them itself, so a light can be
-//! recoloured there without a new render.
+//! progress and skips the rest), and the HTTP server streams each new state to the page as a
+//! server-sent event. The page fetches the term buffers of each frame and sums them itself, so
+//! a light can be recoloured there without a new render.
 //!
-//! This module sits below `render`/`film` in the data flow: it only calls them.
+//! The last stage of the data flow: it calls `scene`, `flat`, `render` and `film`, and nothing
+//! calls it but the CLI.
 
 pub mod files;
 pub mod frame;
