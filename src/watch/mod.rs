@@ -1,12 +1,13 @@
 //! `feny watch`: re-render a scene on every save and show it in a browser page.
 //!
 //! Three threads share one [`Shared`] state: the file watcher marks a save, the render loop
-//! loads the scene and renders a coarse pass, then the full one (a newer save skips what is
-//! left), and the HTTP server streams each new state to the page as a server-sent event. The
-//! page fetches the term buffers of each frame and sums them itself, so a light can be
-//! recoloured there without a new render.
+//! loads the scene and renders a coarse pass, then the full one (a newer save stops the pass in
+//! progress and skips the rest), and the HTTP server streams each new state to the page as a
+//! server-sent event. The page fetches the term buffers of each frame and sums them itself, so
+//! a light can be recoloured there without a new render.
 //!
-//! This module sits below `render`/`film` in the data flow: it only calls them.
+//! The last stage of the data flow: it calls `scene`, `flat`, `render` and `film`, and nothing
+//! calls it but the CLI.
 
 pub mod files;
 pub mod frame;
@@ -196,28 +197,38 @@ fn render_loop(
     threads: usize,
     shared: &Shared,
     watcher: &files::FileWatcher,
-    pending: &AtomicBool,
+    pending: &Arc<AtomicBool>,
     saved: mpsc::Receiver<SystemTime>,
 ) {
     let mut next_id = 0u64;
     let mut saved_at = SystemTime::now();
+    let mut used = files::used_files(scene_path, None);
     loop {
         // Load (or show why not).
         pending.store(false, Ordering::SeqCst);
         match load_scene(scene_path) {
             Err(e) => {
-                watcher.set_files(&files::used_files(scene_path, None));
+                // Keep watching the last good scene's files too: the fix may be in one of them
+                // (a mesh file that is missing or broken).
+                if !used.iter().any(|p| p == scene_path) {
+                    used.push(scene_path.to_path_buf());
+                }
+                watcher.set_files(&used);
                 let view = ErrorView::of(&e);
                 shared.update(|s| s.error = Some(view));
             }
             Ok(scene) => {
-                watcher.set_files(&files::used_files(scene_path, Some(&scene)));
-                // Progressive passes; a newer save skips the rest.
+                used = files::used_files(scene_path, Some(&scene));
+                watcher.set_files(&used);
+                // Progressive passes; a newer save stops the one in progress and skips the rest.
                 for pass in [Pass::Coarse, Pass::Full] {
                     if pending.load(Ordering::SeqCst) {
                         break;
                     }
-                    let frame = Arc::new(render_pass(&scene, pass, threads));
+                    let Some(frame) = render_pass(&scene, pass, threads, pending) else {
+                        break;
+                    };
+                    let frame = Arc::new(frame);
                     next_id += 1;
                     let id = next_id;
                     let ready_ms = epoch_ms(SystemTime::now()) - epoch_ms(saved_at);
