@@ -1,8 +1,15 @@
 //! Sets `cfg(feny_browser)` when Chromium and chromedriver are on PATH, so the `feny watch`
-//! browser tests run there and are reported as ignored, with the reason, elsewhere.
+//! browser tests run there and are reported as ignored, with the reason, elsewhere; and
+//! `cfg(feny_shared_meshes)` when the project guide's real meshes are beside the repository,
+//! for the tests that compare with their reference figures.
 
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(feny_browser)");
+    println!("cargo::rustc-check-cfg=cfg(feny_shared_meshes)");
+    println!("cargo::rerun-if-changed=../shared/meshes");
+    if std::path::Path::new("../shared/meshes").is_dir() {
+        println!("cargo::rustc-cfg=feny_shared_meshes");
+    }
     println!("cargo::rerun-if-changed=build.rs");
     println!("cargo::rerun-if-env-changed=PATH");
     let paths: Vec<_> = std::env::var_os("PATH")

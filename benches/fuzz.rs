@@ -275,7 +275,13 @@ fn fuzz(target: &str, execs: u64, seed: u64, root: &Path) -> (u64, usize) {
         let input = mutate(&mut rng, parent, &pool, &dict, max_len);
         let t = Instant::now();
         let result = std::panic::catch_unwind(|| targets::run(target, &input));
-        slowest = slowest.max(t.elapsed());
+        let took = t.elapsed();
+        if took > slowest {
+            slowest = took;
+            // The slowest input so far, to look at (a slow input may be an allocation bomb).
+            let _ = std::fs::create_dir_all(&crash_dir);
+            let _ = std::fs::write(crash_dir.join("slowest"), &input);
+        }
         match result {
             Ok(Ok(())) => {
                 accepted += 1;

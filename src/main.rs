@@ -347,6 +347,17 @@ fn sequence_command(args: &RenderArgs) -> Result<()> {
         })?,
     };
     feny::anim::check_frame_count(range).map_err(Error::Usage)?;
+    // Folders of the other outputs (the image's is checked by the sequence itself): created,
+    // or reported now rather than after the first frame.
+    if let Some(&first) = frames::shard_frames(range, shard).first() {
+        if let Some(prefix) = &args.terms {
+            let sample = frames::frame_path(prefix, first).with_extension("x.png");
+            film::atomic::check_writable(&sample)?;
+        }
+        if let Some(aov) = &args.aov {
+            film::atomic::check_writable(&frames::frame_path(aov, first))?;
+        }
+    }
     let spec = film_spec(
         &settings,
         args.terms.is_some(),

@@ -217,6 +217,10 @@ fn every_supported_kernel_equals_the_baseline_on_generated_meshes() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_meshes),
+    ignore = "needs ../shared/meshes, which is not beside the repository"
+)]
 fn every_supported_kernel_equals_the_baseline_on_shared_meshes_if_present() {
     let Some(dir) = common::shared_meshes() else {
         println!("NOTICE: ../shared/meshes not found, skipping");

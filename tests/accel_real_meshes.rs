@@ -96,6 +96,10 @@ fn run_case(c: &Case) {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_meshes),
+    ignore = "needs ../shared/meshes, which is not beside the repository"
+)]
 fn bunny() {
     run_case(&Case {
         file: "bunny.obj",
@@ -108,6 +112,10 @@ fn bunny() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_meshes),
+    ignore = "needs ../shared/meshes, which is not beside the repository"
+)]
 fn teapot() {
     run_case(&Case {
         file: "teapot.obj",
@@ -120,6 +128,10 @@ fn teapot() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_meshes),
+    ignore = "needs ../shared/meshes, which is not beside the repository"
+)]
 fn sponza() {
     run_case(&Case {
         file: "crytek-sponza/sponza.obj",
@@ -132,6 +144,10 @@ fn sponza() {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_meshes),
+    ignore = "needs ../shared/meshes, which is not beside the repository"
+)]
 fn dragon() {
     run_case(&Case {
         file: "dragon.obj.gz",

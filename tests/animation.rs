@@ -592,7 +592,19 @@ fn a_killed_sequence_resumes_to_the_same_files() {
     let out = dir.path("killed");
     std::fs::create_dir_all(&out).expect("mkdir");
     let pattern = out.join("frame_####.png").to_string_lossy().into_owned();
-    let complete = |dir: &Path| files(dir).keys().filter(|n| n.ends_with(".png")).count();
+    // Names only, never contents: while the child runs, its temporaries are renamed away
+    // between listing the folder and reading a file (reading them made this test flaky).
+    let complete = |dir: &Path| {
+        std::fs::read_dir(dir)
+            .expect("read dir")
+            .flatten()
+            .filter(|e| {
+                let name = e.file_name();
+                let name = name.to_string_lossy();
+                !name.starts_with('.') && name.ends_with(".png")
+            })
+            .count()
+    };
     // Kill it several times, each time a few frames later and a little later within the
     // frame (so kills land in tracing and in writing), resuming in between.
     let mut interrupted = 0;
@@ -626,7 +638,7 @@ fn a_killed_sequence_resumes_to_the_same_files() {
     // What a kill during a write leaves behind (planted, so the test does not depend on where
     // the kills landed): a stale temporary of the atomic writer.
     std::fs::write(out.join(".frame_0030.png.4000000.tmp"), b"half a png").expect("plant");
-    let partial = files(&out).keys().filter(|n| !n.starts_with('.')).count();
+    let partial = complete(&out);
     eprintln!("killed {interrupted} of 4 runs while running; {partial} of 60 frames were complete");
 
     let resumed = run_into("killed", true);

@@ -197,7 +197,10 @@ fn an_mtl_library_that_never_ends_is_refused() {
     );
     assert_fails_with(
         &r,
-        &["error: /dev/zero: the MTL file is not a regular file"],
+        &[
+            "Error: MTL library `/dev/zero`: the MTL file is not a regular file",
+            "m.obj:1:1 ]",
+        ],
     );
     let fifo = dir.path("fifo.mtl");
     assert!(
@@ -207,7 +210,13 @@ fn an_mtl_library_that_never_ends_is_refused() {
             .is_ok_and(|s| s.success())
     );
     let r = check_mesh(&dir, &format!("mtllib fifo.mtl\n{TRIANGLE}f 1 2 3\n"), None);
-    assert_fails_with(&r, &["fifo.mtl: the MTL file is not a regular file"]);
+    assert_fails_with(
+        &r,
+        &[
+            "Error: MTL library `fifo.mtl`: the MTL file is not a regular file",
+            "m.obj:1:1 ]",
+        ],
+    );
 }
 
 #[test]

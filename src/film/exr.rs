@@ -301,15 +301,16 @@ struct CheckedHeader {
 }
 
 /// Output bytes per input byte that a compression can reach at most: deflate (ZIP) at most
-/// about 1032:1, EXR's RLE 128 bytes from 2, none 1:1. PIZ's Huffman coder has run-length
-/// codes with no such simple bound: those files are checked against memory only.
-fn max_expansion(compression: exr::compression::Compression) -> Option<u64> {
+/// about 1032:1, EXR's RLE 128 bytes from 2, none 1:1. The others (PIZ's Huffman coder with
+/// its run-length codes, PXR24's deflate of 24-bit floats, B44, DWA) get a generous 4096:1,
+/// which still ties the decoded size to the file's.
+fn max_expansion(compression: exr::compression::Compression) -> u64 {
     use exr::compression::Compression as C;
     match compression {
-        C::Uncompressed => Some(1),
-        C::RLE => Some(64),
-        C::ZIP1 | C::ZIP16 => Some(1032),
-        _ => None,
+        C::Uncompressed => 1,
+        C::RLE => 64,
+        C::ZIP1 | C::ZIP16 => 1032,
+        _ => 4096,
     }
 }
 
@@ -379,8 +380,10 @@ fn check_header(path: &Path, file: impl std::io::Read, file_size: u64) -> Result
         .map(|c| u64::from(c.sample_type.bytes_per_sample() as u32))
         .sum::<u64>()
         .saturating_mul(pixels);
-    if let Some(ratio) = max_expansion(header.compression)
-        && decoded > file_size.saturating_mul(ratio).saturating_add(1 << 16)
+    if decoded
+        > file_size
+            .saturating_mul(max_expansion(header.compression))
+            .saturating_add(1 << 16)
     {
         return Err(not_feny(
             path,

@@ -93,7 +93,7 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
         match load_mtl(&file) {
             Ok(result) => result,
             Err(e) => {
-                *mtl_error.borrow_mut() = Some(e);
+                *mtl_error.borrow_mut() = Some(at_mtllib(path, text, &mtl.to_string_lossy(), e));
                 Err(tobj::LoadError::MaterialParseError)
             }
         }
@@ -207,6 +207,36 @@ fn parse_vec3(s: &str) -> Option<Vec3> {
         .filter_map(|t| t.parse().ok())
         .collect();
     (v.len() == 3).then(|| Vec3::new(v[0], v[1], v[2]))
+}
+
+/// An MTL library's error without a location of its own (unreadable, too large, not a
+/// regular file) located at the OBJ line that names the library; located ones stay as they
+/// are (they point into the MTL file).
+fn at_mtllib(path: &Path, text: &str, mtl: &str, error: Error) -> Error {
+    let message = match &error {
+        Error::File { message, .. } => message.clone(),
+        Error::Io { action, source, .. } => format!("{action}: {source}"),
+        _ => return error,
+    };
+    let mut offset = 0;
+    for line in text.split_inclusive('\n') {
+        let trimmed = line.trim();
+        if trimmed.starts_with("mtllib")
+            && line.split_once(' ').is_some_and(|(_, m)| m.trim() == mtl)
+        {
+            let start = offset + (line.len() - line.trim_start().len());
+            return Diagnostic::at_bytes(
+                path,
+                text,
+                start..start + trimmed.len(),
+                format!("MTL library `{mtl}`: {message}"),
+                "named here",
+            )
+            .into();
+        }
+        offset += line.len();
+    }
+    error
 }
 
 /// The byte range of `token`, a slice of `line`, which starts at byte `line_start` of the
