@@ -406,10 +406,13 @@ impl Browser {
 
 impl Drop for Browser {
     fn drop(&mut self) {
+        // Ending the session quits Chromium; killing chromedriver alone would orphan it.
         if !self.session.is_empty() {
-            let path = self.session_path("");
-            let body = Vec::new();
-            let _ = std::panic::catch_unwind(|| request(self.addr, "DELETE", &path, "x", &body));
+            let (addr, path, host) = (self.addr, self.session_path(""), self.addr.to_string());
+            let ended = std::panic::catch_unwind(|| request(addr, "DELETE", &path, &host, b""));
+            if !matches!(ended, Ok(Response { status: 200, .. })) {
+                eprintln!("warning: could not end the WebDriver session {path}");
+            }
         }
         let _ = self.driver.kill();
         let _ = self.driver.wait();
