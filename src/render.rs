@@ -47,9 +47,11 @@ pub struct RenderStats {
     pub elapsed: Duration,
     /// Rays by kind.
     pub rays: RayCounts,
-    /// Time spent in the primary closest-hit queries, summed over threads.
+    /// Time spent in the primary closest-hit queries, summed over threads (zero unless
+    /// [`shade::set_detailed_timing`] is on).
     pub primary_time: Duration,
-    /// Time spent shading (incl. shadow and secondary rays), summed over threads.
+    /// Time spent shading (incl. shadow and secondary rays), summed over threads (zero unless
+    /// detailed timing is on).
     pub shading_time: Duration,
 }
 
@@ -498,6 +500,8 @@ fn render_tile(
     let n = (w * h) as usize;
     let samples = scene.settings.samples;
     tile.reset(n, slots);
+    // Reading the clock around every packet costs a few percent: only for `--stats`.
+    let timing = shade::detailed_timing();
     let camera = &scene.camera;
     let origin = camera.origin();
     let mut hits = [None::<SceneHit>; PACKET_LANES];
@@ -531,7 +535,7 @@ fn render_tile(
                     active |= 1 << l;
                 }
                 packet.active = active;
-                let t0 = Instant::now();
+                let t0 = timing.then(Instant::now);
                 if options.packets {
                     trace::intersect_packet(scene, &packet, &mut hits);
                 } else {
@@ -543,8 +547,10 @@ fn render_tile(
                         };
                     }
                 }
-                let t1 = Instant::now();
-                tile.stats.primary_time += t1 - t0;
+                let t1 = timing.then(Instant::now);
+                if let (Some(t0), Some(t1)) = (t0, t1) {
+                    tile.stats.primary_time += t1 - t0;
+                }
                 tile.stats.rays.primary += u64::from(active.count_ones());
                 for l in 0..PACKET_LANES {
                     if active & (1 << l) == 0 {
@@ -565,7 +571,9 @@ fn render_tile(
                     tile.normal[p] += first.normal;
                     tile.albedo[p] += first.albedo;
                 }
-                tile.stats.shading_time += t1.elapsed();
+                if let Some(t1) = t1 {
+                    tile.stats.shading_time += t1.elapsed();
+                }
             }
         }
     }

@@ -42,6 +42,9 @@ pub fn write_rows<W: std::io::Write + Send, T>(
     let mut encoder = png::Encoder::new(out, width, height);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
+    // fdeflate: several times faster than the default level, for files a few percent larger
+    // (the encoder thread otherwise costs 10–15 % of a 1080p render's CPU time).
+    encoder.set_compression(png::Compression::Fast);
     let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
     let mut stream = writer
         .stream_writer_with_size(STREAM_CHUNK)

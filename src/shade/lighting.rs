@@ -109,11 +109,17 @@ fn light_terms(
         };
     }
     let n_dot_l = surface.normal.dot(to_light).max(0.0);
-    let spec = specular_factor(model, surface, to_light, material.shininess);
+    // A zero coefficient gives exactly zero (every factor is finite), so its power is skipped.
+    let specular = if material.specular == Vec3::ZERO || colors.specular == Vec3::ZERO {
+        Vec3::ZERO
+    } else {
+        let spec = specular_factor(model, surface, to_light, material.shininess);
+        factor * spec * material.specular * colors.specular
+    };
     LightTerms {
         ambient,
         diffuse: factor * n_dot_l * material.diffuse * colors.diffuse,
-        specular: factor * spec * material.specular * colors.specular,
+        specular,
     }
 }
 

@@ -121,6 +121,12 @@ pub fn set_detailed_timing(on: bool) {
     DETAILED_TIMING.store(on, Ordering::Relaxed);
 }
 
+/// Whether per-query timing is on (see [`set_detailed_timing`]).
+#[inline]
+pub fn detailed_timing() -> bool {
+    DETAILED_TIMING.load(Ordering::Relaxed)
+}
+
 /// Runs `f`, adding its wall time to `total` when detailed timing is on.
 #[inline]
 fn timed<T>(total: &mut Duration, f: impl FnOnce() -> T) -> T {
