@@ -131,6 +131,8 @@ struct TileScratch {
     first: Vec<shade::FirstHit>,
     normal: Vec<Vec3>,
     albedo: Vec<Vec3>,
+    /// The camera hits of the packet being shaded.
+    packet: shade::PacketShading,
     /// What this thread's tiles did in the current frame.
     stats: RenderStats,
 }
@@ -552,15 +554,24 @@ fn render_tile(
                     tile.stats.primary_time += t1 - t0;
                 }
                 tile.stats.rays.primary += u64::from(active.count_ones());
+                shade::prepare_packet(
+                    scene,
+                    &rays,
+                    &hits,
+                    active,
+                    options.packets,
+                    &mut tile.packet,
+                    &mut tile.stats.rays,
+                );
                 for l in 0..PACKET_LANES {
                     if active & (1 << l) == 0 {
                         continue;
                     }
                     let p = ((by + l as u32 / 4) * w + bx + l as u32 % 4) as usize;
-                    let first = shade::shade_sample(
+                    let first = shade::shade_prepared(
                         scene,
-                        &rays[l],
-                        hits[l],
+                        &tile.packet,
+                        l,
                         &mut tile.terms[p * slots..(p + 1) * slots],
                         &mut tile.split[p],
                         &mut tile.stats.rays,

@@ -27,6 +27,16 @@ pub struct LightTerms {
     pub specular: Vec3,
 }
 
+impl LightTerms {
+    /// Whether visibility changes these terms: only diffuse and specular are shadowed, so
+    /// where both are zero (n·L ≤ 0, outside a spot cone, k_d and k_s zero) no shadow ray is
+    /// needed.
+    #[inline]
+    pub fn needs_visibility(&self) -> bool {
+        self.diffuse != Vec3::ZERO || self.specular != Vec3::ZERO
+    }
+}
+
 /// The geometry of a shaded point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfacePoint {

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 
-use crate::accel::Ray;
+use crate::accel::{Ray, RayPacket};
 use crate::flat::{FlatScene, ObjectShape};
 use crate::scene::{Material, Mode};
 use crate::trace::{self, SceneHit};
@@ -302,6 +302,189 @@ pub fn shade_sample(
     first
 }
 
+/// The camera hits of one packet, prepared for shading: each lane's surface and every light's
+/// terms there, with visibility applied. The shadow rays toward each point and spot light are
+/// traced as one packet from the light (a shared origin); per lane, the answers are the same
+/// as one ray at a time, so the image does not depend on packets. Reused from packet to packet.
+#[derive(Default)]
+pub struct PacketShading {
+    rays: [Option<(Ray, SceneHit)>; 8],
+    surfaces: [Option<Surface>; 8],
+    /// Lane-major: the terms of light `i` (point, then directional, then spot lights) in lane
+    /// `l` are at `l * lights + i`.
+    terms: Vec<lighting::LightTerms>,
+    lights: usize,
+}
+
+/// Prepares the shading of a packet's camera hits (lanes in `active`); `packets` traces the
+/// shadow rays of point and spot lights as packets (false: one ray at a time, same answers).
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several per-lane arrays at once"
+)]
+pub fn prepare_packet(
+    scene: &FlatScene,
+    rays: &[Ray; 8],
+    hits: &[Option<SceneHit>; 8],
+    active: u8,
+    packets: bool,
+    prep: &mut PacketShading,
+    counts: &mut RayCounts,
+) {
+    let lights = &scene.lights;
+    let n = lights.point.len() + lights.directional.len() + lights.spot.len();
+    let model = scene.settings.specular;
+    let tracing = scene.settings.mode == Mode::Trace;
+    prep.lights = n;
+    prep.terms.clear();
+    prep.terms.resize(8 * n, lighting::LightTerms::default());
+    let shadow = ShadowCounter::default();
+    // Each lane's surface and unshadowed terms; directional shadow rays one by one.
+    for l in 0..8 {
+        prep.surfaces[l] = None;
+        prep.rays[l] = None;
+        let Some(hit) = hits[l].filter(|_| active & (1 << l) != 0) else {
+            continue;
+        };
+        prep.rays[l] = Some((rays[l], hit));
+        let surface = surface_at(scene, &rays[l], &hit);
+        let (m, p) = (&surface.material, &surface.point);
+        let terms = &mut prep.terms[l * n..(l + 1) * n];
+        let mut i = 0;
+        for light in &lights.point {
+            terms[i] = lighting::point(light, m, p, model, true);
+            i += 1;
+        }
+        for light in &lights.directional {
+            let mut t = lighting::directional(light, m, p, model, true);
+            if tracing
+                && t.needs_visibility()
+                && !visible_direction(scene, &surface, light.to_light, &shadow)
+            {
+                t.diffuse = Vec3::ZERO;
+                t.specular = Vec3::ZERO;
+            }
+            terms[i] = t;
+            i += 1;
+        }
+        for light in &lights.spot {
+            terms[i] = lighting::spot(light, m, p, model, true);
+            i += 1;
+        }
+        prep.surfaces[l] = Some(surface);
+    }
+    if tracing {
+        // Point and spot lights: one shadow packet per light, from the light.
+        let positions = lights.point.iter().map(|l| l.position).enumerate().chain(
+            lights
+                .spot
+                .iter()
+                .map(|l| l.position)
+                .enumerate()
+                .map(|(k, p)| (lights.point.len() + lights.directional.len() + k, p)),
+        );
+        for (i, position) in positions {
+            let mut rays = [Ray {
+                origin: position,
+                dir: Vec3::Z,
+                t_min: SHADOW_T_MIN,
+                t_max: 1.0,
+            }; 8];
+            let mut want = 0u8;
+            for l in 0..8 {
+                if let Some(surface) = &prep.surfaces[l]
+                    && prep.terms[l * n + i].needs_visibility()
+                {
+                    rays[l] = shadow_ray_from(surface, position);
+                    want |= 1 << l;
+                }
+            }
+            if want == 0 {
+                continue;
+            }
+            let blocked = if packets {
+                shadow
+                    .rays
+                    .set(shadow.rays.get() + u64::from(want.count_ones()));
+                let mut time = shadow.time.get();
+                let blocked = timed(&mut time, || {
+                    let mut packet = RayPacket {
+                        origin: [[position.x; 8], [position.y; 8], [position.z; 8]],
+                        dir: [[0.0; 8]; 3],
+                        t_min: [SHADOW_T_MIN; 8],
+                        t_max: [1.0; 8],
+                        active: want,
+                    };
+                    for (l, ray) in rays.iter().enumerate() {
+                        trace::set_lane(&mut packet, l, ray);
+                    }
+                    trace::occluded_packet(scene, &packet)
+                });
+                shadow.time.set(time);
+                blocked
+            } else {
+                let mut blocked = 0u8;
+                for (l, ray) in rays.iter().enumerate() {
+                    if want & (1 << l) != 0 && shadow.query(scene, ray) {
+                        blocked |= 1 << l;
+                    }
+                }
+                blocked
+            };
+            for l in 0..8 {
+                if blocked & (1 << l) != 0 {
+                    let t = &mut prep.terms[l * n + i];
+                    t.diffuse = Vec3::ZERO;
+                    t.specular = Vec3::ZERO;
+                }
+            }
+        }
+    }
+    counts.shadow += shadow.rays.get();
+    counts.shadow_time += shadow.time.get();
+}
+
+/// Shades lane `lane` of a prepared packet (a miss if the lane had no hit) like
+/// [`shade_sample`] (the same terms, in the same order), adding its terms to `slots` and
+/// returning its AOVs.
+pub fn shade_prepared(
+    scene: &FlatScene,
+    prep: &PacketShading,
+    lane: usize,
+    slots: &mut [Vec3],
+    split: &mut PathSplit,
+    counts: &mut RayCounts,
+) -> FirstHit {
+    let mut acc = Accumulator {
+        slots,
+        split,
+        counts,
+    };
+    let (Some((ray, hit)), Some(surface)) = (prep.rays[lane], prep.surfaces[lane].as_ref()) else {
+        acc.add(BACKGROUND, Branch::Direct, scene.settings.background);
+        return FirstHit::default();
+    };
+    let first = FirstHit {
+        depth: hit.t * ray.dir.length(),
+        normal: surface.point.normal,
+        albedo: surface.material.diffuse,
+        object: scene.objects[hit.object as usize].id,
+    };
+    let (weight, branch) = (Vec3::ONE, Branch::Direct);
+    add_surface_terms(scene, &surface.material, branch, weight, &mut acc);
+    let n = prep.lights;
+    let terms = &prep.terms[lane * n..(lane + 1) * n];
+    let lights = &scene.lights;
+    let slots = (lights.point.iter().map(|l| l.slot))
+        .chain(lights.directional.iter().map(|l| l.slot))
+        .chain(lights.spot.iter().map(|l| l.slot));
+    for (slot, t) in slots.zip(terms) {
+        add_light(&mut acc, slot, branch, weight, t);
+    }
+    follow_secondary(scene, surface, weight, 0, branch, &mut acc);
+    first
+}
+
 /// Follows a secondary ray: shades what it hits (or the background) with `weight`.
 fn radiance(
     scene: &FlatScene,
@@ -336,12 +519,7 @@ fn shade_surface(
     let m = &surface.material;
     let model = scene.settings.specular;
     let tracing = scene.settings.mode == Mode::Trace;
-    acc.add(EMISSION, branch, weight * m.emission);
-    acc.add(
-        GLOBAL_AMBIENT,
-        branch,
-        weight * m.ambient * scene.global_ambient,
-    );
+    add_surface_terms(scene, m, branch, weight, acc);
 
     // v_l: in ray-tracing mode a shadow ray toward each light, but only where the light adds
     // diffuse or specular at all (n·L > 0, inside a spot cone, k_d or k_s non-zero): elsewhere
@@ -353,26 +531,11 @@ fn shade_surface(
                 mut terms: lighting::LightTerms,
                 visible: &dyn Fn() -> bool,
                 acc: &mut Accumulator| {
-        if tracing && (terms.diffuse != Vec3::ZERO || terms.specular != Vec3::ZERO) && !visible() {
+        if tracing && terms.needs_visibility() && !visible() {
             terms.diffuse = Vec3::ZERO;
             terms.specular = Vec3::ZERO;
         }
-        let l = slot as usize;
-        acc.add(
-            light_slot(l, LightTerm::Ambient),
-            branch,
-            weight * terms.ambient,
-        );
-        acc.add(
-            light_slot(l, LightTerm::Diffuse),
-            branch,
-            weight * terms.diffuse,
-        );
-        acc.add(
-            light_slot(l, LightTerm::Specular),
-            branch,
-            weight * terms.specular,
-        );
+        add_light(acc, slot, branch, weight, &terms);
     };
     let shadow = ShadowCounter::default();
     for light in &lights.point {
@@ -404,8 +567,65 @@ fn shade_surface(
     }
     acc.counts.shadow += shadow.rays.get();
     acc.counts.shadow_time += shadow.time.get();
+    follow_secondary(scene, surface, weight, depth, branch, acc);
+}
 
-    if !tracing || depth >= scene.settings.max_depth {
+/// Adds one light's three terms (weighted) to its slots.
+#[inline]
+fn add_light(
+    acc: &mut Accumulator,
+    slot: u32,
+    branch: Branch,
+    weight: Vec3,
+    terms: &lighting::LightTerms,
+) {
+    let l = slot as usize;
+    acc.add(
+        light_slot(l, LightTerm::Ambient),
+        branch,
+        weight * terms.ambient,
+    );
+    acc.add(
+        light_slot(l, LightTerm::Diffuse),
+        branch,
+        weight * terms.diffuse,
+    );
+    acc.add(
+        light_slot(l, LightTerm::Specular),
+        branch,
+        weight * terms.specular,
+    );
+}
+
+/// Emission and global ambient of a surface: the terms before the lights'.
+#[inline]
+fn add_surface_terms(
+    scene: &FlatScene,
+    m: &Material,
+    branch: Branch,
+    weight: Vec3,
+    acc: &mut Accumulator,
+) {
+    acc.add(EMISSION, branch, weight * m.emission);
+    acc.add(
+        GLOBAL_AMBIENT,
+        branch,
+        weight * m.ambient * scene.global_ambient,
+    );
+}
+
+/// Ray-tracing mode, below the depth limit: Whitted's reflection and refraction.
+fn follow_secondary(
+    scene: &FlatScene,
+    surface: &Surface,
+    weight: Vec3,
+    depth: u32,
+    branch: Branch,
+    acc: &mut Accumulator,
+) {
+    let m = &surface.material;
+    let p = &surface.point;
+    if scene.settings.mode != Mode::Trace || depth >= scene.settings.max_depth {
         return;
     }
     // Whitted: C += k_r * C(reflected) + k_t * C(refracted).
@@ -480,6 +700,24 @@ impl ShadowCounter {
     }
 }
 
+/// Shadow segments toward point and spot lights start at the light and end at the surface
+/// point (moved off the surface toward the light), so the segments toward the 8 points of a
+/// packet share their origin and traverse the scene together.
+const SHADOW_T_MIN: f32 = 1e-4;
+
+/// The shadow segment from a light at `position` to the surface: `t` in `(SHADOW_T_MIN, 1)`,
+/// which leaves out the light's immediate surroundings and the surface itself.
+#[inline]
+fn shadow_ray_from(surface: &Surface, position: Vec3) -> Ray {
+    let end = offset_origin(surface, position - surface.point.position);
+    Ray {
+        origin: position,
+        dir: end - position,
+        t_min: SHADOW_T_MIN,
+        t_max: 1.0,
+    }
+}
+
 /// Whether nothing opaque lies between the surface and a light at `position` (`v_l` of a
 /// point or spot light).
 fn visible_point(
@@ -488,16 +726,7 @@ fn visible_point(
     position: Vec3,
     shadow: &ShadowCounter,
 ) -> bool {
-    let origin = offset_origin(surface, position - surface.point.position);
-    let dir = position - origin;
-    // t in (0, 1) spans the segment to the light; stop just short of the light itself.
-    let ray = Ray {
-        origin,
-        dir,
-        t_min: 0.0,
-        t_max: 1.0 - 1e-4,
-    };
-    !shadow.query(scene, &ray)
+    !shadow.query(scene, &shadow_ray_from(surface, position))
 }
 
 /// Whether nothing opaque lies in the direction of a directional light (`v_l`: any hit).

@@ -150,6 +150,47 @@ pub fn occluded(scene: &FlatScene, ray: &Ray) -> bool {
         || scene.tlas.occluded(ray, |item, r| occludes(scene, item, r))
 }
 
+/// Which of up to 8 rays (lanes set in `rays.active`) something opaque blocks within their
+/// `(t_min, t_max)`: per lane the same answer as [`occluded`] (an any-hit answer does not
+/// depend on the order objects are tested in). Built for shadow packets that share an origin.
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several SoA arrays at once"
+)]
+pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
+    let mut blocked = 0u8;
+    for index in scene.first_plane..scene.objects.len() {
+        for l in 0..PACKET_LANES {
+            if rays.active & !blocked & (1 << l) != 0
+                && occludes(scene, index as u32, &lane(rays, l))
+            {
+                blocked |= 1 << l;
+            }
+        }
+    }
+    let mut packet = *rays;
+    packet.active &= !blocked;
+    if packet.active == 0 {
+        return blocked;
+    }
+    // A blocked lane's t_max drops below every box, so the traversal stops visiting for it.
+    const DONE: f32 = -1.0;
+    scene
+        .tlas
+        .intersect_packet(&mut packet, |item, packet, lanes| {
+            for l in 0..PACKET_LANES {
+                if lanes & (1 << l) != 0
+                    && packet.t_max[l] != DONE
+                    && occludes(scene, item, &lane(packet, l))
+                {
+                    blocked |= 1 << l;
+                    packet.t_max[l] = DONE;
+                }
+            }
+        });
+    blocked
+}
+
 /// Scenes with more bounded objects than this trace primary packets lane by lane.
 pub const PACKET_TLAS_LIMIT: usize = 16;
 
