@@ -4,7 +4,8 @@
 # process, alternating, median of ROUNDS paired runs. Prints the side-by-side table of the
 # README ("Rendering cost"): wall, CPU (user + system) and peak RSS from /usr/bin/time -v.
 #
-#   benches/compare-povray.sh [THREADS]          (default 2; ROUNDS=5; GALLERY=folder)
+#   benches/compare-povray.sh [THREADS]          (default 2; ROUNDS=5; GALLERY=folder;
+#                                                 FENY=binary to skip the cargo build)
 #
 # Needs POV-Ray (Debian: apt-get install -y povray) and GNU time (/usr/bin/time); GALLERY is
 # the folder holding gallery.pov and gallery.ron (default: the project guide's POV-Ray anchor).
@@ -25,8 +26,12 @@ if [ ! -x /usr/bin/time ]; then
   echo "skipped: GNU time (/usr/bin/time) is missing (Debian: apt-get install -y time)"
   exit 0
 fi
-cargo build --release --quiet
-feny=$PWD/target/release/feny
+if [ -n "${FENY:-}" ]; then
+  feny=$(realpath "$FENY")
+else
+  cargo build --release --quiet
+  feny=$PWD/target/release/feny
+fi
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 cp "$gallery/gallery.pov" "$gallery/gallery.ron" "$work/"
@@ -74,6 +79,8 @@ for mode in ("trace", "cast"):
     stats = dict(kv.split("=", 1) for line in open(f"{mode}.stats") for kv in line.split()[1:] if "=" in kv)
     rays = sum(int(stats[k]) for k in ("primary_rays", "shadow_rays", "secondary_rays"))
     seconds = float(stats["render_ms"]) / 1e3
+    cpu = (feny if mode == "trace" else cast)[1]
     print(f"{mode}: {rays} rays in {seconds:.3f} s = {rays / seconds / threads / 1e6:.2f} Mrays/s per thread "
-          f"(primary {stats['primary_rays']}, shadow {stats['shadow_rays']}, secondary {stats['secondary_rays']})")
+          f"(wall; {rays / cpu / 1e6:.2f} M per CPU-second of the whole process; primary "
+          f"{stats['primary_rays']}, shadow {stats['shadow_rays']}, secondary {stats['secondary_rays']})")
 PY
