@@ -27,6 +27,16 @@ pub struct LightTerms {
     pub specular: Vec3,
 }
 
+impl LightTerms {
+    /// Whether visibility changes these terms: only diffuse and specular are shadowed, so
+    /// where both are zero (n·L ≤ 0, outside a spot cone, k_d and k_s zero) no shadow ray is
+    /// needed.
+    #[inline]
+    pub fn needs_visibility(&self) -> bool {
+        self.diffuse != Vec3::ZERO || self.specular != Vec3::ZERO
+    }
+}
+
 /// The geometry of a shaded point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SurfacePoint {
@@ -109,11 +119,17 @@ fn light_terms(
         };
     }
     let n_dot_l = surface.normal.dot(to_light).max(0.0);
-    let spec = specular_factor(model, surface, to_light, material.shininess);
+    // A zero coefficient gives exactly zero (every factor is finite), so its power is skipped.
+    let specular = if material.specular == Vec3::ZERO || colors.specular == Vec3::ZERO {
+        Vec3::ZERO
+    } else {
+        let spec = specular_factor(model, surface, to_light, material.shininess);
+        factor * spec * material.specular * colors.specular
+    };
     LightTerms {
         ambient,
         diffuse: factor * n_dot_l * material.diffuse * colors.diffuse,
-        specular: factor * spec * material.specular * colors.specular,
+        specular,
     }
 }
 
