@@ -10,7 +10,7 @@ fn main() {
     if std::path::Path::new("../shared/meshes").is_dir() {
         println!("cargo::rustc-cfg=feny_shared_meshes");
     }
-    println!("cargo::rerun-if-changed=build.rs");
+    println!("cargo::rerun-if-changed=src/build.rs");
     println!("cargo::rerun-if-env-changed=PATH");
     let paths: Vec<_> = std::env::var_os("PATH")
         .map(|p| std::env::split_paths(&p).collect())
