@@ -27,6 +27,9 @@ pub struct Diagnostic {
     pub help: Option<String>,
     /// The whole file text (kept so the diagnostic can show the line).
     pub source: String,
+    /// For a file named by `include`: where it is included from, innermost first, each as
+    /// `file:line:column`. Empty for the scene file itself.
+    pub included_from: Vec<String>,
 }
 
 impl Diagnostic {
@@ -50,6 +53,7 @@ impl Diagnostic {
             label: label.into(),
             help: None,
             source: source.to_owned(),
+            included_from: Vec::new(),
         }
     }
 
@@ -78,6 +82,21 @@ impl Diagnostic {
         self
     }
 
+    /// Adds the include chain of the file the diagnostic is in.
+    #[must_use]
+    pub fn with_included_from(mut self, chain: Vec<String>) -> Diagnostic {
+        self.included_from = chain;
+        self
+    }
+
+    /// `, included from a.ron:2:14, included from scene.ron:3:5`, or empty.
+    fn chain(&self) -> String {
+        self.included_from
+            .iter()
+            .map(|at| format!(", included from {at}"))
+            .collect()
+    }
+
     /// Renders the diagnostic with the source line and a caret, without colour.
     pub fn render(&self) -> String {
         use ariadne::{Config, IndexType, Label, Report, ReportKind, Source};
@@ -92,6 +111,15 @@ impl Diagnostic {
             .with_label(Label::new((id.clone(), self.span.clone())).with_message(&self.label));
         if let Some(help) = &self.help {
             report = report.with_help(help);
+        }
+        if !self.included_from.is_empty() {
+            report = report.with_note(format!(
+                "{}:{}:{}{}",
+                self.path.display(),
+                self.line,
+                self.column,
+                self.chain()
+            ));
         }
         let mut out = Vec::new();
         let written = report
@@ -110,10 +138,11 @@ impl fmt::Display for Diagnostic {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
-            "{}:{}:{}: {}",
+            "{}:{}:{}{}: {}",
             self.path.display(),
             self.line,
             self.column,
+            self.chain(),
             self.message
         )
     }

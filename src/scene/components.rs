@@ -461,4 +461,8 @@ pub enum Component {
     Camera(Camera),
     /// See [`crate::anim::Animation`]: keyframed tracks of the entity's other components.
     Animation(crate::anim::Animation),
+    /// `Prefab("name")`: the components of the scene's prefab `name` (see `scene::compose`).
+    Prefab(String),
+    /// See [`super::compose::Repeat`]: copies of the entity.
+    Repeat(super::compose::Repeat),
 }

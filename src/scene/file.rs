@@ -37,6 +37,13 @@ pub struct SceneFile {
     /// Materials by name, used as `Material("name")`. Default none.
     #[serde(default)]
     pub materials: BTreeMap<String, Material>,
+    /// Other files whose materials, prefabs and entities this scene uses, each path relative
+    /// to this file's folder. Default none.
+    #[serde(default)]
+    pub include: Vec<String>,
+    /// Named lists of components, used in an entity as `Prefab("name")`. Default none.
+    #[serde(default)]
+    pub prefabs: super::compose::Prefabs,
     /// Entities, each a list of components.
     pub entities: Vec<Vec<Component>>,
 }

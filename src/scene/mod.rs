@@ -6,6 +6,7 @@
 //! touch the world.
 
 pub mod components;
+pub mod compose;
 pub mod file;
 pub mod mesh;
 pub(crate) mod validate;
@@ -48,6 +49,8 @@ pub struct Scene {
     pub mesh_material_base: Vec<u32>,
     /// The entities.
     pub world: hecs::World,
+    /// Every scene file the scene was read from: the scene file, then each included file.
+    pub sources: Vec<PathBuf>,
 }
 
 /// Reads and loads a scene file.
@@ -74,14 +77,28 @@ pub fn parse(path: &Path, source: &str) -> Result<SceneFile> {
 
 /// Loads a scene from text; `path` names it in errors and anchors relative mesh paths.
 pub fn load_str(path: &Path, source: String) -> Result<Scene> {
-    let file = parse(path, &source)?;
-    let mut spawner = Spawner::new(path, &source, &file);
+    let composed = compose::compose(path, source)?;
+    let file = &composed.root;
+    let mut spawner = Spawner::new(&composed.sources, file);
     let mut world = hecs::World::new();
-    for (index, components) in file.entities.iter().enumerate() {
-        let mut entity = spawner.entity(index, components)?;
+    for (index, entry) in composed.entities.iter().enumerate() {
+        let mut entity = spawner.entity(index, entry)?;
         world.spawn(entity.build());
     }
-    let cameras = spawner.cameras;
+    let Spawner {
+        cameras,
+        materials,
+        meshes,
+        mesh_material_base,
+        ..
+    } = spawner;
+    let sources = composed.sources.iter().map(|s| s.path.clone()).collect();
+    let source = composed
+        .sources
+        .into_iter()
+        .next()
+        .map_or_else(String::new, |s| s.text);
+    let file = composed.root;
     if cameras == 0 {
         let at = find_word(&source, "entities").map_or(0..0, |s| s..s + "entities".len());
         return Err(Diagnostic::at_bytes(
@@ -99,62 +116,64 @@ pub fn load_str(path: &Path, source: String) -> Result<Scene> {
         path: path.to_path_buf(),
         settings: file.settings,
         global_ambient: file.ambient,
-        materials: spawner.materials,
-        meshes: spawner.meshes,
-        mesh_material_base: spawner.mesh_material_base,
+        materials,
+        meshes,
+        mesh_material_base,
         world,
         source,
+        sources,
     })
 }
 
 /// Turns file entries into entity builders, resolving names and loading meshes once each.
 struct Spawner<'a> {
+    /// Every file of the scene; `path`, `source` and `chain` are those of the component at hand.
+    sources: &'a [compose::Source],
     path: &'a Path,
     source: &'a str,
+    chain: &'a [String],
     material_names: Vec<String>,
     materials: Vec<Material>,
     meshes: Vec<MeshAsset>,
     mesh_material_base: Vec<u32>,
     mesh_ids: HashMap<PathBuf, u32>,
-    /// Byte offsets of every `Word(` in the source, by word, in file order.
-    occurrences: HashMap<&'a str, Vec<usize>>,
-    /// How many of each component we have passed, to find the next one's offset.
-    seen: HashMap<&'static str, usize>,
     cameras: usize,
     /// Light names seen so far, with the entity that has each.
     light_names: HashMap<String, usize>,
 }
 
 impl<'a> Spawner<'a> {
-    fn new(path: &'a Path, source: &'a str, file: &SceneFile) -> Spawner<'a> {
+    fn new(sources: &'a [compose::Source], file: &SceneFile) -> Spawner<'a> {
         Spawner {
-            path,
-            source,
+            sources,
+            path: &sources[0].path,
+            source: &sources[0].text,
+            chain: &sources[0].included_from,
             material_names: file.materials.keys().cloned().collect(),
             materials: file.materials.values().copied().collect(),
             meshes: Vec::new(),
             mesh_material_base: Vec::new(),
             mesh_ids: HashMap::new(),
-            occurrences: component_occurrences(source),
-            seen: HashMap::new(),
             cameras: 0,
             light_names: HashMap::new(),
         }
     }
 
-    /// The source span of the next occurrence of component `word(`.
-    fn next_span(&mut self, word: &'static str) -> std::ops::Range<usize> {
-        let n = self.seen.entry(word).or_insert(0);
-        let at = self.occurrences.get(word).and_then(|v| v.get(*n)).copied();
-        *n += 1;
-        at.map_or(0..0, |s| s..s + word.len())
+    /// Makes `sources[source]` the file that errors point into.
+    fn at(&mut self, source: usize) {
+        if let Some(s) = self.sources.get(source) {
+            self.path = &s.path;
+            self.source = &s.text;
+            self.chain = &s.included_from;
+        }
     }
 
     fn error(&self, span: std::ops::Range<usize>, message: String, label: &str) -> Diagnostic {
         Diagnostic::at_bytes(self.path, self.source, span, message, label)
+            .with_included_from(self.chain.to_vec())
     }
 
-    fn entity(&mut self, index: usize, components: &[Component]) -> Result<hecs::EntityBuilder> {
+    fn entity(&mut self, index: usize, entry: &compose::Entry) -> Result<hecs::EntityBuilder> {
         let mut b = hecs::EntityBuilder::new();
         b.add(EntityIndex(index as u32));
         let mut shape: Option<&'static str> = None;
@@ -163,12 +182,13 @@ impl<'a> Spawner<'a> {
         let mut has_material = false;
         let mut has_transform = false;
         let mut has_name = false;
-        let mut name: Option<(String, std::ops::Range<usize>)> = None;
-        let mut material_span = 0..0;
-        let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>)> = None;
-        for component in components {
+        let mut name: Option<(String, std::ops::Range<usize>, usize)> = None;
+        let mut material_span = (0..0, 0);
+        let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>, usize)> = None;
+        for (component, origin) in entry.components.iter().zip(&entry.origins) {
             let word = component_word(component);
-            let span = self.next_span(word);
+            self.at(origin.source);
+            let span = origin.span.clone();
             let duplicate = |seen: bool, what: &str| -> Result<()> {
                 if seen {
                     return Err(self
@@ -186,7 +206,7 @@ impl<'a> Spawner<'a> {
                 Component::Name(n) => {
                     duplicate(has_name, "Name")?;
                     has_name = true;
-                    name = Some((n.clone(), span.clone()));
+                    name = Some((n.clone(), span.clone(), origin.source));
                     b.add(Name(n.clone()));
                 }
                 Component::Transform(t) => {
@@ -227,7 +247,7 @@ impl<'a> Spawner<'a> {
                 Component::Material(m) => {
                     duplicate(has_material, "Material")?;
                     has_material = true;
-                    material_span = span.clone();
+                    material_span = (span.clone(), origin.source);
                     let id = match m {
                         MaterialRef::Inline(m) => {
                             self.materials.push(*m);
@@ -293,14 +313,26 @@ impl<'a> Spawner<'a> {
                 }
                 Component::Animation(a) => {
                     duplicate(animation.is_some(), "Animation")?;
-                    animation = Some((a, span.clone()));
+                    animation = Some((a, span.clone(), origin.source));
+                }
+                Component::Prefab(_) | Component::Repeat(_) => {
+                    // `compose` has replaced these; one left over is a bug, not the user's.
+                    return Err(self
+                        .error(
+                            span,
+                            format!("internal error: an unexpanded {word}"),
+                            "here",
+                        )
+                        .into());
                 }
             }
         }
-        if let Some((a, span)) = animation {
+        if let Some((a, span, source)) = animation {
+            self.at(source);
             self.animation(&mut b, a, span)?;
         }
-        if let (Some(_), Some((n, span))) = (light, &name) {
+        if let (Some(_), Some((n, span, source))) = (light, &name) {
+            self.at(*source);
             // Light names select term buffers, EXR channels and `feny relight --light NAME`, so
             // they must be unique.
             if let Some(first) = self.light_names.insert(n.clone(), index) {
@@ -315,7 +347,8 @@ impl<'a> Spawner<'a> {
             }
         }
         if has_material && shape.is_none() {
-            let span = material_span.clone();
+            let (span, source) = material_span.clone();
+            self.at(source);
             return Err(self
                 .error(
                     span,
@@ -517,6 +550,8 @@ fn component_word(c: &Component) -> &'static str {
         Component::SpotLight(_) => "SpotLight",
         Component::Camera(_) => "Camera",
         Component::Animation(_) => "Animation",
+        Component::Prefab(_) => "Prefab",
+        Component::Repeat(_) => "Repeat",
     }
 }
 
