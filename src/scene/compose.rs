@@ -642,25 +642,46 @@ impl Composer {
             // Already merged through another include: each file is merged once.
             return Ok(());
         }
-        let text = match std::fs::read_to_string(&path) {
+        let mut included_from = vec![self.place(&Origin {
+            source: from,
+            span: span.clone(),
+        })];
+        included_from.extend(self.sources[from].included_from.iter().cloned());
+        let read = if path.exists() {
+            crate::error::read_input_file(&path, "included file", super::MAX_SCENE_BYTES)
+                .and_then(|bytes| crate::error::utf8_text(&path, bytes, "included file"))
+        } else {
+            Err(Error::File {
+                path: path.clone(),
+                message: "no such file".into(),
+            })
+        };
+        let mut text = match read {
             Ok(t) => t,
+            Err(Error::Located(d)) => return Err(d.with_included_from(included_from).into()),
             Err(e) => {
+                let reason = match e {
+                    Error::File { message, .. } => message,
+                    other => other.to_string(),
+                };
                 return Err(self
                     .error(
                         from,
                         span,
-                        format!("cannot read the included file `{}`: {e}", path.display()),
+                        format!(
+                            "cannot read the included file `{}`: {reason}",
+                            path.display()
+                        ),
                         "this include",
                     )
                     .with_help("the path is relative to the folder of the file that includes it")
                     .into());
             }
         };
-        let mut included_from = vec![self.place(&Origin {
-            source: from,
-            span: span.clone(),
-        })];
-        included_from.extend(self.sources[from].included_from.iter().cloned());
+        // A byte-order mark is not part of the text.
+        if text.starts_with('\u{feff}') {
+            text.drain(..'\u{feff}'.len_utf8());
+        }
         let parsed = super::ron_options().from_str::<IncludedFile>(&text);
         let file = match parsed {
             Ok(f) => f,
