@@ -6,6 +6,8 @@ use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
@@ -15,6 +17,31 @@ pub struct WatchProcess {
     child: Child,
     /// Where it serves.
     pub addr: SocketAddr,
+    /// Set once the test is done with the process, so the watchdog leaves it alone.
+    ended: Arc<AtomicBool>,
+}
+
+/// How long one `feny watch` may serve a test before the watchdog kills it. A test that waits
+/// on a wedged server then fails on the closed connection instead of hanging the suite.
+const WATCHDOG: Duration = Duration::from_secs(180);
+
+/// Kills `pid` with SIGKILL after [`WATCHDOG`] unless `ended` is set first.
+fn watchdog(pid: u32, ended: Arc<AtomicBool>) {
+    std::thread::spawn(move || {
+        let start = Instant::now();
+        while start.elapsed() < WATCHDOG {
+            if ended.load(Ordering::SeqCst) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(200));
+        }
+        if !ended.load(Ordering::SeqCst) {
+            eprintln!(
+                "feny watch (pid {pid}) still serving after {WATCHDOG:?}: killed by the test watchdog"
+            );
+            let _ = Command::new("kill").args(["-9", &pid.to_string()]).status();
+        }
+    });
 }
 
 impl WatchProcess {
@@ -27,6 +54,8 @@ impl WatchProcess {
             .stderr(Stdio::inherit())
             .spawn()
             .expect("start feny watch");
+        let ended = Arc::new(AtomicBool::new(false));
+        watchdog(child.id(), ended.clone());
         let stdout = child.stdout.take().expect("piped stdout");
         let mut line = String::new();
         BufReader::new(stdout)
@@ -38,7 +67,7 @@ impl WatchProcess {
             .trim_end_matches('/')
             .parse()
             .unwrap_or_else(|_| panic!("an address in {line:?}"));
-        WatchProcess { child, addr }
+        WatchProcess { child, addr, ended }
     }
 
     /// The page's URL.
@@ -49,6 +78,7 @@ impl WatchProcess {
 
 impl Drop for WatchProcess {
     fn drop(&mut self) {
+        self.ended.store(true, Ordering::SeqCst);
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
