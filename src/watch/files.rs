@@ -13,9 +13,11 @@ use notify::{EventKind, RecursiveMode, Watcher};
 use crate::error::{Error, Result};
 use crate::scene::Scene;
 
-/// The scene file, its mesh files and the MTL files those name.
+/// The scene file, the files it includes, its mesh files and the MTL files those name.
 pub fn used_files(scene_path: &Path, scene: Option<&Scene>) -> Vec<PathBuf> {
     let mut files = vec![scene_path.to_path_buf()];
+    // `sources` starts with the scene file itself, already listed.
+    files.extend(scene.iter().flat_map(|s| s.sources.iter().skip(1).cloned()));
     for mesh in scene.map_or(&[][..], |s| &s.meshes[..]) {
         files.push(mesh.path.clone());
         files.extend(mtl_files(&mesh.path));
@@ -103,5 +105,34 @@ impl FileWatcher {
         if let Ok(mut files) = self.files.lock() {
             *files = keys.into_iter().map(|(file, _)| file).collect();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn included_files_are_watched() {
+        let dir = std::env::temp_dir().join(format!("feny-watch-includes-{}", std::process::id()));
+        std::fs::create_dir_all(dir.join("lib")).expect("mkdir");
+        let lib = dir.join("lib/materials.ron");
+        std::fs::write(
+            &lib,
+            r#"(materials: { "red": (diffuse: (0.8, 0.1, 0.1)) })"#,
+        )
+        .expect("write lib");
+        let scene_path = dir.join("scene.ron");
+        std::fs::write(
+            &scene_path,
+            r#"(include: ["lib/materials.ron"], entities: [[Camera()], [Sphere(), Material("red")]])"#,
+        )
+        .expect("write scene");
+        let scene = crate::scene::load(&scene_path).expect("the scene loads");
+        let used = used_files(&scene_path, Some(&scene));
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(used.len(), 2, "{used:?}");
+        assert_eq!(used[0], scene_path);
+        assert!(used[1].ends_with("lib/materials.ron"), "{used:?}");
     }
 }
