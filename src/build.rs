@@ -1,7 +1,8 @@
 //! Sets `cfg(feny_browser)` when Chromium and chromedriver are on PATH, so the `feny watch`
 //! browser tests run there and are reported as ignored, with the reason, elsewhere; and
 //! `cfg(feny_shared_meshes)` when the project guide's real meshes are beside the repository,
-//! for the tests that compare with their reference figures.
+//! for the tests that compare with their reference figures; `cfg(feny_shared_povray)` likewise
+//! for the hand-expanded POV-Ray twin of `scenes/gallery.ron`.
 
 fn main() {
     println!("cargo::rustc-check-cfg=cfg(feny_browser)");
@@ -9,6 +10,11 @@ fn main() {
     println!("cargo::rerun-if-changed=../shared/meshes");
     if std::path::Path::new("../shared/meshes").is_dir() {
         println!("cargo::rustc-cfg=feny_shared_meshes");
+    }
+    println!("cargo::rustc-check-cfg=cfg(feny_shared_povray)");
+    println!("cargo::rerun-if-changed=../shared/anchors/povray/gallery.ron");
+    if std::path::Path::new("../shared/anchors/povray/gallery.ron").is_file() {
+        println!("cargo::rustc-cfg=feny_shared_povray");
     }
     println!("cargo::rerun-if-changed=src/build.rs");
     println!("cargo::rerun-if-env-changed=PATH");

@@ -97,6 +97,10 @@ fn gallery_is_at_most_25_lines_and_has_the_twins_entities() {
 /// The hand-expanded file writes 5 significant digits; the spiral is computed exactly, so
 /// positions agree to that precision and every other value exactly.
 #[test]
+#[cfg_attr(
+    not(feny_shared_povray),
+    ignore = "needs ../shared/anchors/povray/gallery.ron, which is not beside the repository"
+)]
 fn gallery_matches_the_hand_expanded_twin_value_for_value() {
     let Some(twin) = hand_expanded() else {
         eprintln!("SKIPPED: the hand-expanded gallery twin is not present in this checkout");
@@ -140,6 +144,10 @@ fn small_render(path: &Path, width: u32, height: u32) -> Vec<u8> {
 }
 
 #[test]
+#[cfg_attr(
+    not(feny_shared_povray),
+    ignore = "needs ../shared/anchors/povray/gallery.ron, which is not beside the repository"
+)]
 fn gallery_renders_the_same_image_as_the_hand_expanded_twin() {
     let Some(twin) = hand_expanded() else {
         eprintln!("SKIPPED: the hand-expanded gallery twin is not present in this checkout");
