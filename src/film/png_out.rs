@@ -4,12 +4,12 @@ use std::path::Path;
 
 use glam::Vec3;
 
-use super::atomic::{self, OutputSet};
+use super::atomic::OutputSet;
 use super::encode_rgb8;
 use crate::error::Result;
 use crate::scene::Encoding;
 
-/// Writes a linear RGB buffer as an 8-bit PNG.
+/// Writes a linear RGB buffer as an 8-bit PNG, atomically (a one-output [`OutputSet`]).
 pub fn write_png(
     path: &Path,
     width: u32,
@@ -17,13 +17,9 @@ pub fn write_png(
     pixels: &[Vec3],
     encoding: Encoding,
 ) -> Result<()> {
-    let bytes = encode_rgb8(pixels, encoding);
-    write_rgb8(path, width, height, &bytes)
-}
-
-/// Writes 8-bit RGB bytes as a PNG (the same bytes as streaming them with [`write_rows`]).
-pub fn write_rgb8(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    atomic::write_file(path, |w| write_rows(w, width, height, |rows| rows(rgb)))
+    let mut outputs = OutputSet::new();
+    write_png_into(&mut outputs, path, width, height, pixels, encoding)?;
+    outputs.commit()
 }
 
 /// Size of the PNG's image-data chunks when streaming.

@@ -272,6 +272,16 @@ impl Accumulator<'_> {
     }
 }
 
+/// The AOVs of a camera sample's first hit.
+fn first_hit(scene: &FlatScene, ray: &Ray, hit: &SceneHit, surface: &Surface) -> FirstHit {
+    FirstHit {
+        depth: hit.t * ray.dir.length(),
+        normal: surface.point.normal,
+        albedo: surface.material.diffuse,
+        object: scene.objects[hit.object as usize].id,
+    }
+}
+
 /// Shades one camera sample whose first hit (if any) is already known, adding its terms to
 /// `slots` (length [`slot_count`]) and returning its AOVs.
 pub fn shade_sample(
@@ -292,12 +302,7 @@ pub fn shade_sample(
         return FirstHit::default();
     };
     let surface = surface_at(scene, ray, &hit);
-    let first = FirstHit {
-        depth: hit.t * ray.dir.length(),
-        normal: surface.point.normal,
-        albedo: surface.material.diffuse,
-        object: scene.objects[hit.object as usize].id,
-    };
+    let first = first_hit(scene, ray, &hit, &surface);
     shade_surface(scene, &surface, Vec3::ONE, 0, Branch::Direct, &mut acc);
     first
 }
@@ -464,12 +469,7 @@ pub fn shade_prepared(
         acc.add(BACKGROUND, Branch::Direct, scene.settings.background);
         return FirstHit::default();
     };
-    let first = FirstHit {
-        depth: hit.t * ray.dir.length(),
-        normal: surface.point.normal,
-        albedo: surface.material.diffuse,
-        object: scene.objects[hit.object as usize].id,
-    };
+    let first = first_hit(scene, &ray, &hit, surface);
     let (weight, branch) = (Vec3::ONE, Branch::Direct);
     add_surface_terms(scene, &surface.material, branch, weight, &mut acc);
     let n = prep.lights;
