@@ -2,7 +2,7 @@
 //!
 //! Every error a user can cause carries the file it came from; errors in a scene file also carry
 //! the line and column and render as a caret diagnostic (ariadne) with the source line. Imports:
-//! std, ron, ariadne only, so every stage below can use it.
+//! std, ron, ariadne and strsim only, so every stage below can use it.
 
 use std::fmt;
 use std::ops::Range;
@@ -383,43 +383,22 @@ impl From<Diagnostic> for Error {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 /// The closest of `candidates` to `word` by edit distance, if it is close enough to be a likely
-/// typo (at most a third of the word's length, and at least one edit allowed).
+/// typo (at most a third of the word's length, and at least one edit allowed). The distance is
+/// the optimal string alignment one (Levenshtein plus adjacent transpositions, so `rde` is one
+/// edit from `red`), compared case-insensitively.
 pub fn nearest<'a>(word: &str, candidates: impl IntoIterator<Item = &'a str>) -> Option<&'a str> {
     let limit = (word.chars().count() / 3).max(1);
     candidates
         .into_iter()
-        .map(|c| (edit_distance(&word.to_lowercase(), &c.to_lowercase()), c))
+        .map(|c| {
+            (
+                strsim::osa_distance(&word.to_lowercase(), &c.to_lowercase()),
+                c,
+            )
+        })
         .filter(|(d, _)| *d <= limit)
         .min_by_key(|(d, _)| *d)
         .map(|(_, c)| c)
-}
-
-/// Optimal-string-alignment distance over chars: Levenshtein plus adjacent transpositions, so
-/// `rde` is one edit from `red`.
-fn edit_distance(a: &str, b: &str) -> usize {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    let width = b.len() + 1;
-    let mut d = vec![0usize; (a.len() + 1) * width];
-    for i in 0..=a.len() {
-        d[i * width] = i;
-    }
-    for (j, cell) in d.iter_mut().enumerate().take(width) {
-        *cell = j;
-    }
-    for i in 1..=a.len() {
-        for j in 1..=b.len() {
-            let cost = usize::from(a[i - 1] != b[j - 1]);
-            let mut best = (d[(i - 1) * width + j] + 1)
-                .min(d[i * width + j - 1] + 1)
-                .min(d[(i - 1) * width + j - 1] + cost);
-            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
-                best = best.min(d[(i - 2) * width + j - 2] + 1);
-            }
-            d[i * width + j] = best;
-        }
-    }
-    d[a.len() * width + b.len()]
 }
 
 #[cfg(test)]

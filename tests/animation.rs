@@ -207,7 +207,12 @@ fn mismatched_value_types_are_located() {
     // A number where the material's diffuse needs an RGB triple.
     let anim = "Animation(material: (diffuse: Linear([(0, 0.5)])))";
     let err = check_fails("type", anim);
-    assert!(err.contains("Vec3"), "{err}");
+    assert!(
+        err.contains("Error: expected a vector `(x, y, z)`")
+            && err.contains("the same value on every axis is `(0.5, 0.5, 0.5)`")
+            && !err.contains("Vec3"),
+        "{err}"
+    );
     assert!(err.contains(&at(anim, "0.5")), "{err}");
     // A triple where the intensity is one number.
     let err = check_fails(
@@ -222,7 +227,7 @@ fn out_of_range_values_and_slerp_misuse_are_located() {
     let anim = "Animation(material: (diffuse: Linear([(0, (0, 0, 0)), (1, (2, 0, 0))])))";
     let err = check_fails("range", anim);
     assert!(
-        err.contains("coefficient (2, 0, 0) is outside [0, 1]"),
+        err.contains("`material.diffuse` of the animation of entity 2 must be a coefficient in [0, 1] (each component a fraction of the light reflected), found (2, 0, 0)"),
         "{err}"
     );
     assert!(err.contains(&at(anim, "(2, 0, 0)")), "{err}");

@@ -332,7 +332,7 @@ fn an_error_inside_an_included_file_is_reported_in_that_file() {
     assert_eq!(lib_at, format!("{d}/lib.ron:3:22"));
     assert!(
         text.starts_with(&format!(
-            "{lib_at}, included from {d}/scene.ron:2:11: coefficient (1.5, 0, 0) is outside [0, 1]"
+            "{lib_at}, included from {d}/scene.ron:2:11: `diffuse` of material \"red\" must be a coefficient in [0, 1] (each component a fraction of the light reflected), found (1.5, 0, 0)"
         )),
         "{text}"
     );
@@ -470,7 +470,7 @@ fn an_error_in_a_prefab_component_points_at_the_prefab() {
     let at = location("test.ron", &src, src.find("Cuboid").expect("in src"));
     assert_eq!(
         line,
-        format!("{at}: entity 1 already has a shape (Sphere); a Cuboid cannot be added")
+        format!("{at}: entity 2 already has a shape (Sphere); a Cuboid cannot be added")
     );
 }
 
@@ -580,7 +580,7 @@ fn repeat_misuse_is_located_at_the_offending_key() {
         (
             "[Sphere(), Repeat(count: 3, ramp: { \"Sphere.radius\": -0.5 })]",
             "\"Sphere.radius\"",
-            "copy 2 of this Repeat gets Sphere.radius = 0: 0 must be a finite number > 0",
+            "copy 2 of this Repeat gets Sphere.radius = 0, but `radius` must be a finite number > 0",
         ),
         (
             "[Sphere(), Repeat(count: 2, cycle: { \"Material.diffuse\": [1] })]",
@@ -590,7 +590,7 @@ fn repeat_misuse_is_located_at_the_offending_key() {
         (
             "[Sphere(), Material(shininess: 1), Repeat(count: 2, cycle: { \"Material.diffuse\": [0.5, 2] })]",
             "\"Material.diffuse\"",
-            "copy 1 of this Repeat gets Material.diffuse = (2, 2, 2): ",
+            "copy 1 of this Repeat gets Material.diffuse = (2, 2, 2), but `diffuse` must be a coefficient in [0, 1] (each component a fraction of the light reflected)",
         ),
         (
             "[Sphere(), Repeat(count: 2, spacing: (1, 0, 0))]",

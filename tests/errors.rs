@@ -83,7 +83,7 @@ fn unknown_field_suggests_the_nearest() {
         &e,
         &[
             "s.ron:6:28",
-            "Unexpected field named `radus` in `Sphere`",
+            "unknown field `radus` in `Sphere`, expected `radius`",
             "did you mean `radius`?",
         ],
     );
@@ -96,7 +96,7 @@ fn unknown_component_suggests_the_nearest() {
         &e,
         &[
             "s.ron:6:10",
-            "Unexpected variant named `Spere`",
+            "unknown component `Spere`, expected one of `Name`, `Transform`, `Sphere`,",
             "did you mean `Sphere`?",
         ],
     );
@@ -135,7 +135,7 @@ fn coefficient_outside_unit_interval() {
         &e,
         &[
             "s.ron:3:35",
-            "coefficient (1.8, 0.1, 0.1) is outside [0, 1]",
+            "`diffuse` of material \"red\" must be a coefficient in [0, 1] (each component a fraction of the light reflected), found (1.8, 0.1, 0.1)",
         ],
     );
 }
@@ -151,7 +151,7 @@ fn negative_attenuation() {
         &e,
         &[
             "s.ron:7:55",
-            "attenuation (1, -1, 0) must have finite, non-negative",
+            "`attenuation` of the point light of entity 3 must be finite, non-negative (constant, linear, quadratic) coefficients, found (1, -1, 0)",
         ],
     );
 }
@@ -166,7 +166,9 @@ fn half_angle_outside_range() {
             &e,
             &[
                 &at(from, &to, &format!("{angle})]")),
-                &format!("half_angle {angle} is outside (0, 90]"),
+                &format!(
+                    "`half_angle` of the spotlight of entity 3 must be in (0, 90], the angle in degrees between the spot axis and the cone's mantle, found {angle}"
+                ),
             ],
         );
     }
@@ -183,7 +185,7 @@ fn zero_length_direction() {
         &e,
         &[
             "s.ron:7:38",
-            "direction (0, 0, 0) must be finite and of non-zero length",
+            "`direction` of the directional light of entity 3 must be a finite direction of non-zero length, found (0, 0, 0)",
         ],
     );
 }
@@ -191,13 +193,25 @@ fn zero_length_direction() {
 #[test]
 fn nan_value() {
     let e = fails("nan", "radius: 1", "radius: NaN");
-    assert_has(&e, &["s.ron:6:25", "NaN must be a finite number > 0"]);
+    assert_has(
+        &e,
+        &[
+            "s.ron:6:25",
+            "`radius` of the sphere of entity 2 must be a finite number > 0, found NaN",
+        ],
+    );
     let e = fails(
         "nan_position",
         "position: (1, 2, 3)",
         "position: (1, NaN, 3)",
     );
-    assert_has(&e, &["s.ron:7:31", "is not a finite vector"]);
+    assert_has(
+        &e,
+        &[
+            "s.ron:7:31",
+            "`position` of the point light of entity 3 must be a finite vector (no NaN or infinity), found (1, NaN, 3)",
+        ],
+    );
 }
 
 #[test]
@@ -264,7 +278,13 @@ fn an_existing_output_is_not_clobbered_by_a_failed_render() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(r.status.code(), Some(1));
-    assert_has(&r.stderr, &["s.ron:6:25", "-1 must be a finite number > 0"]);
+    assert_has(
+        &r.stderr,
+        &[
+            "s.ron:6:25",
+            "`radius` of the sphere of entity 2 must be a finite number > 0, found -1",
+        ],
+    );
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "previous image");
 }
 
@@ -346,7 +366,7 @@ fn two_lights_with_one_name() {
         &e,
         &[
             &location("s.ron", &src, second),
-            "a second light is named \"lamp\" (entity 2 is too)",
+            "a second light is named \"lamp\" (entity 3 is too)",
         ],
     );
 }
@@ -362,7 +382,7 @@ fn material_without_a_shape() {
         &e,
         &[
             &location("s.ron", &src, at),
-            "entity 3 has a Material but no shape",
+            "entity 4 has a Material but no shape",
         ],
     );
 }
@@ -375,8 +395,8 @@ fn a_number_where_a_vector_belongs() {
         &e,
         &[
             &at(from, to, "2)]"),
-            "Expected opening `(` for struct `Vec3`",
-            "vectors and colours are written as tuples",
+            "Error: expected a vector `(x, y, z)`",
+            "Help: a vector has three components, one per axis: the same value on every axis is `(2, 2, 2)`",
         ],
     );
 }
@@ -398,4 +418,265 @@ fn a_closed_stdout_stops_feny_quietly() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+/// The `Error:` line and the `Help:` line of a report (without the frame), or "".
+fn error_and_help(stderr: &str) -> (String, String) {
+    let error = stderr
+        .lines()
+        .find_map(|l| l.strip_prefix("Error: "))
+        .unwrap_or("")
+        .to_owned();
+    let help = stderr
+        .lines()
+        .find_map(|l| l.split_once("Help: ").map(|(_, h)| h))
+        .unwrap_or("")
+        .to_owned();
+    (error, help)
+}
+
+#[test]
+fn a_bad_value_names_its_field_and_its_entity() {
+    // Named: the entity is called by its Name.
+    let (from, to) = (
+        "[Sphere(radius: 1)",
+        "[Name(\"ball\"), Sphere(radius: -0.3)",
+    );
+    let e = fails("named_value", from, to);
+    assert_has(&e, &[&at(from, to, "-0.3")]);
+    assert_eq!(
+        error_and_help(&e).0,
+        "`radius` of sphere \"ball\" must be a finite number > 0, found -0.3"
+    );
+    // Unnamed: by its 1-based position; a Transform is something the entity has.
+    let (from, to) = (
+        "[Sphere(radius: 1)",
+        "[Sphere(), Transform(scale: (1, 0, 1))",
+    );
+    let e = fails("unnamed_value", from, to);
+    assert_has(&e, &[&at(from, to, "(1, 0, 1)")]);
+    assert_eq!(
+        error_and_help(&e).0,
+        "`scale` of the transform of entity 2 must be finite with no zero component, found (1, 0, 1)"
+    );
+    // Settings and the scene's own fields.
+    let e = fails(
+        "setting",
+        "width: 8, height: 8",
+        "width: 8, height: 8, fps: 0",
+    );
+    assert_eq!(
+        error_and_help(&e).0,
+        "setting `fps` must be a finite number > 0, found 0"
+    );
+}
+
+#[test]
+fn a_second_component_names_the_entity_by_name_and_position() {
+    let (from, to) = (
+        "[Sphere(radius: 1), Material(\"red\")]",
+        "[Name(\"ball\"), Sphere(radius: 1), Transform(), Transform()]",
+    );
+    let e = fails("second_transform", from, to);
+    let src = BASE.replacen(from, to, 1);
+    let second = src.rfind("Transform()").expect("second transform");
+    assert_has(&e, &[&location("s.ron", &src, second)]);
+    assert_eq!(
+        error_and_help(&e),
+        (
+            "entity 2 (\"ball\") has a second Transform".into(),
+            "an entity has at most one of each; make another entity".into()
+        )
+    );
+}
+
+#[test]
+fn messages_name_no_rust_type() {
+    let cases = [
+        ("eye: (0, 1, 5)", "eye: 5", "expected a vector `(x, y, z)`"),
+        (
+            "eye: (0, 1, 5)",
+            "eye: (0, 1)",
+            "expected a vector `(x, y, z)`, found 2 values",
+        ),
+        (
+            "settings: (width: 8, height: 8)",
+            "settings: 8",
+            "expected `(` and the fields of `settings`",
+        ),
+        (
+            "position: (1, 2, 3))",
+            "position: (1, 2, 3)), Animation(light: 1)",
+            "expected `(` and the fields of the light's tracks",
+        ),
+        (
+            "position: (1, 2, 3))",
+            "position: (1, 2, 3)), Animation(light: (dim: 1))",
+            "unknown field `dim` in the light's tracks, expected one of `position`, `direction`, `axis`, `half_angle`, `ambient`, `diffuse`, `specular`, `intensity` or `attenuation`",
+        ),
+        (
+            "settings: (",
+            "settings: (mode: Trace, specular: Blin, ",
+            "unknown specular model `Blin`, expected one of `Phong` or `BlinnPhong`",
+        ),
+        (
+            "PointLight(position: (1, 2, 3))",
+            "PointLight()",
+            "missing field `position` in `PointLight`",
+        ),
+    ];
+    for (from, to, message) in cases {
+        let e = fails("type_names", from, to);
+        assert_eq!(error_and_help(&e).0, message, "{to}");
+        for rust in [
+            "Vec3",
+            "Settings",
+            "Tracks",
+            "SpecularModel",
+            "struct",
+            "enum",
+        ] {
+            assert!(!e.contains(rust), "`{rust}` in:\n{e}");
+        }
+    }
+}
+
+#[test]
+fn words_from_other_renderers_get_the_feny_word() {
+    let cases = [
+        // (from, to, the foreign word, help)
+        (
+            "Material(\"red\")",
+            "Transform(rotate: (0, 45, 0))",
+            "rotate",
+            "did you mean `rotation`?",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(color: (1, 0, 0))",
+            "color",
+            "did you mean `diffuse`?",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(pigment: (1, 0, 0))",
+            "pigment",
+            "did you mean `diffuse`?",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(base_color: (1, 0, 0))",
+            "base_color",
+            "did you mean `diffuse`?",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(Emission: (1, 0, 0))",
+            "Emission",
+            "did you mean `emission`?",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(Roughness: 0.5)",
+            "Roughness",
+            "did you mean `shininess`? (feny uses a Phong exponent: a smooth surface has a high `shininess`)",
+        ),
+        (
+            "Material(\"red\")",
+            "Material(finish: 1)",
+            "finish",
+            "POV-Ray's `finish` settings are Material fields here: `ambient`, `diffuse`, `specular`, `shininess`, `reflectivity`",
+        ),
+        (
+            "Sphere(radius: 1)",
+            "Sphere(radius: 1, rotate: (0, 1, 0))",
+            "rotate",
+            "an entity is moved, turned and sized by its own `Transform(translation: …, rotation: …, scale: …)`",
+        ),
+        (
+            "eye: (0, 1, 5)",
+            "location: (0, 1, 5)",
+            "location",
+            "did you mean `eye`?",
+        ),
+        (
+            "target: (0, 0, 0)",
+            "look_at: (0, 0, 0)",
+            "look_at",
+            "did you mean `target`?",
+        ),
+        (
+            "target: (0, 0, 0)",
+            "target: (0, 0, 0), angle: 30",
+            "angle",
+            "did you mean `fov`? (feny's `fov` is the full vertical angle in degrees)",
+        ),
+        (
+            "position: (1, 2, 3)",
+            "location: (1, 2, 3)",
+            "location",
+            "did you mean `position`?",
+        ),
+        (
+            "position: (1, 2, 3)",
+            "position: (1, 2, 3), colour: (1, 1, 1)",
+            "colour",
+            "did you mean `diffuse`? (a light's colour is its `diffuse` intensity, and `specular` for highlights)",
+        ),
+        (
+            "PointLight(position: (1, 2, 3))",
+            "light_source(position: (1, 2, 3))",
+            "light_source",
+            "did you mean `PointLight`?",
+        ),
+        (
+            "PointLight(position: (1, 2, 3))",
+            "SpotLight(position: (1, 2, 3), axis: (0, -1, 0), angle: 20)",
+            "angle",
+            "did you mean `half_angle`? (the angle in degrees between the axis and the cone's edge)",
+        ),
+        (
+            "Material(\"red\")",
+            "pigment(diffuse: (1, 0, 0))",
+            "pigment",
+            "did you mean `Material`? (write the surface as `Material(diffuse: (r, g, b), …)`)",
+        ),
+    ];
+    for (from, to, word, help) in cases {
+        let e = fails("foreign", from, to);
+        assert_has(&e, &[&at(from, to, word)]);
+        assert_eq!(error_and_help(&e).1, help, "{to}:\n{e}");
+    }
+}
+
+#[test]
+fn a_pov_ray_scale_without_a_colon_is_explained() {
+    let (from, to) = ("Material(\"red\")", "Transform(scale 5)");
+    let e = fails("scale_5", from, to);
+    assert_has(&e, &[&at(from, to, "5)]")]);
+    assert_eq!(
+        error_and_help(&e),
+        (
+            "expected `:` after the field name `scale`".into(),
+            "fields are written `name: value`, e.g. `scale: (5, 5, 5)`".into()
+        )
+    );
+}
+
+#[test]
+fn an_unclosed_block_comment_is_reported_where_it_opens() {
+    let (from, to) = (
+        "[PointLight(position: (1, 2, 3))],",
+        "[PointLight(position: (1, 2, 3))], /* a light /* and a nested */ note\n",
+    );
+    let e = fails("unclosed", from, to);
+    assert_has(&e, &[&at(from, to, "/* a light")]);
+    assert_eq!(
+        error_and_help(&e),
+        (
+            "this block comment is never closed".into(),
+            "close it with `*/`; block comments nest, so each `/*` inside it needs its own `*/`"
+                .into()
+        )
+    );
 }

@@ -86,7 +86,7 @@ fn a_file_of_nul_bytes_prints_a_short_excerpt() {
     assert_fails_with(
         &r,
         &[
-            "Error: Expected opening `(` for struct `SceneFile`",
+            "Error: expected the scene file: one parenthesised list of sections such as `(entities: [...])`",
             "s.ron:1:1 ]",
             "…",
         ],

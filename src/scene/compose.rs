@@ -1150,9 +1150,13 @@ impl Composer {
             _ => None,
         };
         if let Some((message, value)) = problem {
+            // The rule ends with the value it found, which this message gives already.
+            let message = message
+                .rsplit_once(", found ")
+                .map_or(&*message, |(rule, _)| rule);
             return Err(fail(format!(
-                "copy {k} of this Repeat gets {}.{} = {value}: {message}",
-                t.component, t.field
+                "copy {k} of this Repeat gets {}.{} = {value}, but `{}` {message}",
+                t.component, t.field, t.field
             )));
         }
         Ok(())

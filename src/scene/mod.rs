@@ -7,7 +7,9 @@
 
 pub mod components;
 pub mod compose;
+mod diagnose;
 pub mod file;
+pub(crate) mod locate;
 pub mod mesh;
 pub(crate) mod validate;
 
@@ -21,6 +23,8 @@ pub use file::{Encoding, Mode, SceneFile, Settings, SpecularModel};
 pub use mesh::MeshAsset;
 
 use crate::error::{Diagnostic, Error, Result, nearest};
+pub(crate) use diagnose::ron_diagnostic;
+pub(crate) use locate::{component_occurrences, field_offset, find_word};
 
 /// The position of an entity in the file's `entities` list (a world component), used as its
 /// object id and to keep output independent of archetype order.
@@ -145,8 +149,8 @@ struct Spawner<'a> {
     mesh_material_base: Vec<u32>,
     mesh_ids: HashMap<PathBuf, u32>,
     cameras: usize,
-    /// Light names seen so far, with the entity that has each.
-    light_names: HashMap<String, usize>,
+    /// Light names seen so far, with the entity that has each ("entity 3").
+    light_names: HashMap<String, String>,
 }
 
 impl<'a> Spawner<'a> {
@@ -180,7 +184,26 @@ impl<'a> Spawner<'a> {
             .with_included_from(self.chain.to_vec())
     }
 
+    /// "entity 3" or "entity 3 (\"ball\")": the entity whose component is at `at` of the
+    /// current file, by its 1-based position in that file's `entities` (its copy number does not
+    /// count: an error is the same in every copy) and its `Name`.
+    fn entity_label(&self, at: usize, index: usize, name: Option<&str>) -> String {
+        let number = match locate::value_context(self.source, at).owner {
+            Some(locate::Owner::Entity { number, .. }) => number,
+            _ => index + 1,
+        };
+        match name {
+            Some(n) => format!("entity {number} (\"{n}\")"),
+            None => format!("entity {number}"),
+        }
+    }
+
     fn entity(&mut self, index: usize, entry: &compose::Entry) -> Result<hecs::EntityBuilder> {
+        // Its name first, so that every message about the entity can give it.
+        let entity_name = entry.components.iter().find_map(|c| match c {
+            Component::Name(n) => Some(n.as_str()),
+            _ => None,
+        });
         let mut b = hecs::EntityBuilder::new();
         b.add(EntityIndex(index as u32));
         let mut shape: Option<&'static str> = None;
@@ -201,7 +224,10 @@ impl<'a> Spawner<'a> {
                     return Err(self
                         .error(
                             span.clone(),
-                            format!("entity {index} has a second {what}"),
+                            format!(
+                                "{} has a second {what}",
+                                self.entity_label(span.start, index, entity_name)
+                            ),
                             "second one here",
                         )
                         .with_help("an entity has at most one of each; make another entity")
@@ -227,10 +253,13 @@ impl<'a> Spawner<'a> {
                 | Component::Triangle(_)
                 | Component::Mesh(_) => {
                     if let Some(first) = shape {
+                        let label = self.entity_label(span.start, index, entity_name);
                         return Err(self
                             .error(
                                 span,
-                                format!("entity {index} already has a shape ({first}); a {word} cannot be added"),
+                                format!(
+                                    "{label} already has a shape ({first}); a {word} cannot be added"
+                                ),
                                 "second shape here",
                             )
                             .with_help("give each shape its own entity")
@@ -269,10 +298,11 @@ impl<'a> Spawner<'a> {
                 | Component::DirectionalLight(_)
                 | Component::SpotLight(_) => {
                     if let Some(first) = light {
+                        let label = self.entity_label(span.start, index, entity_name);
                         return Err(self
                             .error(
                                 span,
-                                format!("entity {index} already has a light ({first})"),
+                                format!("{label} already has a light ({first})"),
                                 "second light here",
                             )
                             .with_help("give each light its own entity")
@@ -342,11 +372,12 @@ impl<'a> Spawner<'a> {
             self.at(*source);
             // Light names select term buffers, EXR channels and `feny relight --light NAME`, so
             // they must be unique.
-            if let Some(first) = self.light_names.insert(n.clone(), index) {
+            let label = self.entity_label(span.start, index, None);
+            if let Some(first) = self.light_names.insert(n.clone(), label) {
                 return Err(self
                     .error(
                         span.clone(),
-                        format!("a second light is named \"{n}\" (entity {first} is too)"),
+                        format!("a second light is named \"{n}\" ({first} is too)"),
                         "second light of this name",
                     )
                     .with_help("light names pick the light's term images and relighting channels: give each light its own name")
@@ -356,12 +387,9 @@ impl<'a> Spawner<'a> {
         if has_material && shape.is_none() {
             let (span, source) = material_span.clone();
             self.at(source);
+            let label = self.entity_label(span.start, index, entity_name);
             return Err(self
-                .error(
-                    span,
-                    format!("entity {index} has a Material but no shape"),
-                    "here",
-                )
+                .error(span, format!("{label} has a Material but no shape"), "here")
                 .with_help("add a Sphere, Plane, Cuboid, Triangle or Mesh to the entity")
                 .into());
         }
@@ -562,72 +590,6 @@ fn component_word(c: &Component) -> &'static str {
     }
 }
 
-/// Byte offsets of every identifier directly followed by `(`, outside strings and comments.
-fn component_occurrences(source: &str) -> HashMap<&str, Vec<usize>> {
-    let bytes = source.as_bytes();
-    let mut out: HashMap<&str, Vec<usize>> = HashMap::new();
-    let mut i = 0;
-    while i < bytes.len() {
-        match bytes[i] {
-            b'"' => {
-                i += 1;
-                while i < bytes.len() && bytes[i] != b'"' {
-                    i += if bytes[i] == b'\\' { 2 } else { 1 };
-                }
-                i += 1;
-            }
-            b'/' if bytes.get(i + 1) == Some(&b'/') => {
-                while i < bytes.len() && bytes[i] != b'\n' {
-                    i += 1;
-                }
-            }
-            b'/' if bytes.get(i + 1) == Some(&b'*') => {
-                i += 2;
-                while i + 1 < bytes.len() && !(bytes[i] == b'*' && bytes[i + 1] == b'/') {
-                    i += 1;
-                }
-                i += 2;
-            }
-            c if c.is_ascii_alphabetic() || c == b'_' => {
-                let start = i;
-                while i < bytes.len() && (bytes[i].is_ascii_alphanumeric() || bytes[i] == b'_') {
-                    i += 1;
-                }
-                let mut j = i;
-                while j < bytes.len() && bytes[j].is_ascii_whitespace() {
-                    j += 1;
-                }
-                if bytes.get(j) == Some(&b'(') {
-                    out.entry(&source[start..i]).or_default().push(start);
-                }
-            }
-            _ => i += 1,
-        }
-    }
-    out
-}
-
-/// Offset of the first field `word:` (a whole identifier followed by a colon) at or after
-/// byte `from`.
-fn field_offset(source: &str, from: usize, word: &str) -> Option<usize> {
-    let rest = source.get(from..)?;
-    rest.match_indices(word).map(|(i, _)| from + i).find(|&i| {
-        let before = source[..i].chars().next_back();
-        let after = source[i + word.len()..].trim_start();
-        !before.is_some_and(|c| c.is_alphanumeric() || c == '_') && after.starts_with(':')
-    })
-}
-
-/// Offset of `word` as a whole identifier, outside strings (first occurrence).
-fn find_word(source: &str, word: &str) -> Option<usize> {
-    source.match_indices(word).map(|(i, _)| i).find(|&i| {
-        let before = source[..i].chars().next_back();
-        let after = source[i + word.len()..].chars().next();
-        !before.is_some_and(|c| c.is_alphanumeric() || c == '_')
-            && !after.is_some_and(|c| c.is_alphanumeric() || c == '_')
-    })
-}
-
 /// The largest image feny will allocate term buffers for, in pixels (16k × 16k).
 pub const MAX_PIXELS: u64 = 16384 * 16384;
 
@@ -692,104 +654,4 @@ pub fn check_resolution(width: u32, height: u32) -> std::result::Result<(), Stri
         ));
     }
     Ok(())
-}
-
-/// The `(` that the `)` at byte `close` closes (ignoring strings and comments is not needed
-/// for the numeric tuples this is used on).
-fn matching_open_paren(source: &str, close: usize) -> Option<usize> {
-    let mut depth = 0usize;
-    for (i, c) in source[..=close].char_indices().rev() {
-        match c {
-            ')' => depth += 1,
-            '(' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some(i);
-                }
-            }
-            _ => {}
-        }
-    }
-    None
-}
-
-/// A ron parse error as a located diagnostic, with a "did you mean" for misspelt names.
-fn ron_diagnostic(path: &Path, source: &str, e: &ron::error::SpannedError) -> Diagnostic {
-    use ron::Error as E;
-    let start = (e.span.start.line, e.span.start.col);
-    let end = (e.span.end.line, e.span.end.col);
-    let (label, help): (&str, Option<String>) = match &e.code {
-        E::NoSuchStructField {
-            expected, found, ..
-        } => (
-            "unknown field",
-            nearest(found, expected.iter().copied()).map(|n| format!("did you mean `{n}`?")),
-        ),
-        E::NoSuchEnumVariant {
-            expected, found, ..
-        } => (
-            "unknown name",
-            nearest(found, expected.iter().copied()).map(|n| format!("did you mean `{n}`?")),
-        ),
-        E::MissingStructField { field, .. } => ("incomplete", Some(format!("add `{field}: ...`"))),
-        E::ExpectedDifferentLength { .. } => ("wrong number of values", None),
-        E::Message(_) => ("invalid value", None),
-        E::ExpectedFloat => ("expected a number here", None),
-        E::ExpectedInteger => (
-            "expected a whole number here",
-            Some("this field takes an integer, e.g. `8`, not `8.5`".into()),
-        ),
-        E::ExpectedBoolean => ("expected `true` or `false`", None),
-        E::ExpectedNamedStructLike(name) if name.starts_with("Vec") || *name == "Quat" => (
-            "expected a tuple here",
-            Some("vectors and colours are written as tuples, e.g. `(0, 1, 0)`".into()),
-        ),
-        E::ExpectedStructLike | E::ExpectedNamedStructLike(_) => (
-            "expected `(` here",
-            Some("this value is written in parentheses, e.g. `(radius: 1)` or `(0, 1, 0)`".into()),
-        ),
-        E::ExpectedString => (
-            "expected a quoted string",
-            Some("names and file paths are written in double quotes".into()),
-        ),
-        E::Eof => (
-            "the file ends here",
-            Some("a parenthesis or bracket opened earlier is not closed".into()),
-        ),
-        _ => (
-            "here",
-            Some("check the line before for a missing comma, parenthesis or bracket".into()),
-        ),
-    };
-    let mut d = Diagnostic::at_position(path, source, start, end, e.code.to_string(), label);
-    // ron's span may start at the blank before the value: point at the value itself.
-    let skipped = source[d.span.start..d.span.end]
-        .len()
-        .saturating_sub(source[d.span.start..d.span.end].trim_start().len());
-    if skipped > 0
-        && source[d.span.start + skipped..]
-            .chars()
-            .next()
-            .is_some_and(|c| !c.is_whitespace())
-    {
-        let end = d.span.end.max(d.span.start + skipped + 1);
-        d = Diagnostic::at_bytes(
-            path,
-            source,
-            d.span.start + skipped..end,
-            d.message,
-            d.label,
-        );
-    }
-    // ron reports a bad tuple value (e.g. a Vec3) at its closing parenthesis: widen the span to
-    // the whole tuple so the caret underlines the value.
-    if source[d.span.start..].starts_with(')')
-        && let Some(open) = matching_open_paren(source, d.span.start)
-    {
-        d = Diagnostic::at_bytes(path, source, open..d.span.start + 1, d.message, d.label);
-    }
-    if let Some(h) = help {
-        d = d.with_help(h);
-    }
-    d
 }

@@ -7,7 +7,9 @@
 use glam::Vec3;
 use serde::de::{Deserialize, Deserializer, Error};
 
-/// A rule for a value: `Err` holds the message shown to the user.
+/// A rule for a value: `Err` holds what the value must be, starting with "must " and ending
+/// with the value found (`must be a finite number > 0, found -0.3`); the parser's diagnostic
+/// puts the field and its entity in front.
 pub type Check<T> = fn(&T) -> Result<(), String>;
 
 /// Deserialises a value and applies `check` to it.
@@ -26,7 +28,7 @@ pub fn check_coefficient(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "coefficient ({}, {}, {}) is outside [0, 1]: material coefficients are fractions of the light reflected, each component between 0 and 1",
+        "must be a coefficient in [0, 1] (each component a fraction of the light reflected), found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -37,7 +39,7 @@ pub fn check_color(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "colour ({}, {}, {}) must be finite and non-negative",
+        "must be a colour with finite, non-negative components, found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -48,7 +50,7 @@ pub fn check_finite_vec3(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "({}, {}, {}) is not a finite vector (NaN or infinity)",
+        "must be a finite vector (no NaN or infinity), found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -60,7 +62,7 @@ pub fn check_direction(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "direction ({}, {}, {}) must be finite and of non-zero length",
+        "must be a finite direction of non-zero length, found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -71,7 +73,7 @@ pub fn check_scale(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "scale ({}, {}, {}) must be finite with no zero component",
+        "must be finite with no zero component, found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -82,7 +84,7 @@ pub fn check_attenuation(v: &Vec3) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "attenuation ({}, {}, {}) must have finite, non-negative (constant, linear, quadratic) coefficients",
+        "must be finite, non-negative (constant, linear, quadratic) coefficients, found ({}, {}, {})",
         v.x, v.y, v.z
     ))
 }
@@ -92,7 +94,7 @@ pub fn check_non_negative(v: &f32) -> Result<(), String> {
     if v.is_finite() && *v >= 0.0 {
         return Ok(());
     }
-    Err(format!("{v} must be a finite number >= 0"))
+    Err(format!("must be a finite number >= 0, found {v}"))
 }
 
 /// A finite number > 0.
@@ -100,7 +102,7 @@ pub fn check_positive(v: &f32) -> Result<(), String> {
     if v.is_finite() && *v > 0.0 {
         return Ok(());
     }
-    Err(format!("{v} must be a finite number > 0"))
+    Err(format!("must be a finite number > 0, found {v}"))
 }
 
 /// A spotlight's half opening angle in degrees, in (0, 90].
@@ -109,7 +111,7 @@ pub fn check_half_angle(v: &f32) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "half_angle {v} is outside (0, 90]: it is the angle in degrees between the spot axis and the cone's mantle"
+        "must be in (0, 90], the angle in degrees between the spot axis and the cone's mantle, found {v}"
     ))
 }
 
@@ -119,7 +121,7 @@ pub fn check_field_of_view(v: &f32) -> Result<(), String> {
         return Ok(());
     }
     Err(format!(
-        "fov {v} is outside (0, 180): it is the full vertical field of view in degrees"
+        "must be in (0, 180), the full vertical field of view in degrees, found {v}"
     ))
 }
 
