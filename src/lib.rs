@@ -49,6 +49,7 @@ pub mod render;
 pub mod film;
 pub mod relight;
 pub mod frames;
+pub mod pipeline;
 pub mod throughput;
 pub mod watch;
 

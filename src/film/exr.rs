@@ -162,7 +162,7 @@ fn film_channels(film: &Film) -> (Vec<AnyChannel<FlatSamples>>, Vec<String>) {
 ///
 /// Measured on the trace showcase at 1920×1080 (53 channels, 2 busy cores): `none` writes
 /// 440 MB in about 1 s, `rle` 195 MB in 2.6 s, `zip` 94 MB in 7 s, `piz` 88 MB in 6.5 s.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::ValueEnum)]
 pub enum AovCompression {
     /// No compression: the fastest to write and read, the largest.
     None,
@@ -189,17 +189,6 @@ impl AovCompression {
             blocks: Blocks::ScanLines,
             line_order: LineOrder::Increasing,
         }
-    }
-}
-
-/// Parses `none`, `rle`, `zip` or `piz` (for `--aov-compression`).
-pub fn parse_compression(s: &str) -> std::result::Result<AovCompression, String> {
-    match s.to_ascii_lowercase().as_str() {
-        "none" => Ok(AovCompression::None),
-        "rle" => Ok(AovCompression::Rle),
-        "zip" => Ok(AovCompression::Zip),
-        "piz" => Ok(AovCompression::Piz),
-        _ => Err(format!("`{s}`: expected none, rle, zip or piz")),
     }
 }
 
