@@ -3,11 +3,17 @@
 use glam::Vec3;
 
 use super::triangle::{WoopRay, is_valid_triangle, woop1};
-use super::{Hit, Ray};
+use super::{AcceptAll, Hit, HitFilter, Ray};
 
 /// Closest hit over all triangles with `t` in `(t_min, t_max)`, the smallest index
 /// among equal `t`; the same arithmetic as the BVHs, so bit-identical results.
 pub fn intersect(tris: &[[Vec3; 3]], ray: &Ray) -> Option<Hit> {
+    intersect_filtered(tris, ray, AcceptAll)
+}
+
+/// [`intersect`] over the hits that `filter` accepts (the filter is asked about every
+/// hit in the interval, in index order).
+pub fn intersect_filtered<F: HitFilter>(tris: &[[Vec3; 3]], ray: &Ray, filter: F) -> Option<Hit> {
     let wr = WoopRay::new(ray.origin, ray.dir);
     let mut best: Option<Hit> = None;
     for (i, t) in tris.iter().enumerate() {
@@ -17,7 +23,7 @@ pub fn intersect(tris: &[[Vec3; 3]], ray: &Ray) -> Option<Hit> {
         if let Some((th, u, v)) = woop1(&wr, t[0].to_array(), t[1].to_array(), t[2].to_array()) {
             let t_max = best.map_or(ray.t_max, |b| b.t);
             // ascending index order: a later triangle wins only with a strictly smaller t
-            if th > ray.t_min && th < t_max {
+            if th > ray.t_min && th < t_max && filter.accepts(i as u32, u, v) {
                 best = Some(Hit {
                     t: th,
                     prim: i as u32,
@@ -32,11 +38,17 @@ pub fn intersect(tris: &[[Vec3; 3]], ray: &Ray) -> Option<Hit> {
 
 /// True when some triangle is hit with `t` in `(t_min, t_max)`.
 pub fn occluded(tris: &[[Vec3; 3]], ray: &Ray) -> bool {
+    occluded_filtered(tris, ray, AcceptAll)
+}
+
+/// [`occluded`] over the hits that `filter` accepts.
+pub fn occluded_filtered<F: HitFilter>(tris: &[[Vec3; 3]], ray: &Ray, filter: F) -> bool {
     let wr = WoopRay::new(ray.origin, ray.dir);
-    tris.iter().any(|t| {
+    tris.iter().enumerate().any(|(i, t)| {
         is_valid_triangle(t[0], t[1], t[2])
-            && woop1(&wr, t[0].to_array(), t[1].to_array(), t[2].to_array())
-                .is_some_and(|(th, _, _)| th > ray.t_min && th < ray.t_max)
+            && woop1(&wr, t[0].to_array(), t[1].to_array(), t[2].to_array()).is_some_and(
+                |(th, u, v)| th > ray.t_min && th < ray.t_max && filter.accepts(i as u32, u, v),
+            )
     })
 }
 

@@ -46,9 +46,43 @@ pub use isa::Kernel;
 pub use tri_bvh::{TriangleBvh, Visits};
 pub use triangle::{intersect_triangle, is_valid_triangle};
 
+/// Decides whether a candidate triangle hit counts, from its triangle index `prim` and
+/// barycentrics `u`, `v` (as in [`Hit`]); `true` keeps it. Used by the `*_filtered`
+/// queries of [`TriangleBvh`], e.g. for alpha-cutout textures. Every
+/// `Fn(u32, f32, f32) -> bool` is one; [`AcceptAll`] keeps every hit at no cost (the
+/// unfiltered queries use it).
+pub trait HitFilter {
+    /// `true` when [`HitFilter::accepts`] is always `true`: the queries then skip computing
+    /// its arguments.
+    const ACCEPTS_ALL: bool = false;
+    /// Whether the hit of triangle `prim` at barycentrics `(u, v)` counts.
+    fn accepts(&self, prim: u32, u: f32, v: f32) -> bool;
+}
+
+impl<F: Fn(u32, f32, f32) -> bool> HitFilter for F {
+    #[inline(always)]
+    fn accepts(&self, prim: u32, u: f32, v: f32) -> bool {
+        self(prim, u, v)
+    }
+}
+
+/// The filter that keeps every hit.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct AcceptAll;
+
+impl HitFilter for AcceptAll {
+    const ACCEPTS_ALL: bool = true;
+    #[inline(always)]
+    fn accepts(&self, _prim: u32, _u: f32, _v: f32) -> bool {
+        true
+    }
+}
+
 /// Brute-force reference loops over all triangles (used by tests).
 pub mod brute {
-    pub use super::brute_impl::{intersect, intersect_boxes, occluded};
+    pub use super::brute_impl::{
+        intersect, intersect_boxes, intersect_filtered, occluded, occluded_filtered,
+    };
 }
 
 /// Number of rays in a [`RayPacket`].

@@ -11,7 +11,7 @@ use super::isa::{Counting, Isa, Kernel, Sse2};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
-use super::{Aabb, BvhStats, Hit, HitPacket, PACKET_LANES, Ray, RayPacket};
+use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
 
 /// Bottom-level structure over one triangle mesh: an 8-wide BVH (256-byte nodes) whose
 /// leaves are blocks of up to 4 triangles copied in SoA, in tree order.
@@ -69,9 +69,16 @@ impl Closest {
     }
 }
 
-/// Tests a leaf block; keeps the smallest `(t, prim)`. Returns the new cull distance.
+/// Tests a leaf block; keeps the smallest `(t, prim)` that `filter` accepts. Returns the
+/// new cull distance.
 #[inline(always)]
-fn leaf_closest(b: &TriBlock, wr: &WoopRay, t_min: f32, best: &mut Closest) -> f32 {
+fn leaf_closest<F: HitFilter>(
+    b: &TriBlock,
+    wr: &WoopRay,
+    t_min: f32,
+    best: &mut Closest,
+    filter: &F,
+) -> f32 {
     let (mask, t, v, w, det) = woop4(wr, b);
     if mask != 0 {
         let m =
@@ -82,20 +89,42 @@ fn leaf_closest(b: &TriBlock, wr: &WoopRay, t_min: f32, best: &mut Closest) -> f
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                accept(best, ta[l], b.prim[l], va[l], wa[l], da[l]);
+                accept(best, ta[l], b.prim[l], va[l], wa[l], da[l], filter);
             }
         }
     }
     cull_of(best.t)
 }
 
-/// Any hit in `(t_min, t_max)` in a leaf block.
+/// Any hit in `(t_min, t_max)` in a leaf block that `filter` accepts.
 #[inline(always)]
-fn leaf_any(b: &TriBlock, wr: &WoopRay, t_min: f32, t_max: f32) -> bool {
-    let (mask, t, _, _, _) = woop4(wr, b);
-    mask != 0
-        && (mask & (t.simd_gt(f32x4::splat(t_min)) & t.simd_lt(f32x4::splat(t_max))).to_bitmask())
-            != 0
+fn leaf_any<F: HitFilter>(b: &TriBlock, wr: &WoopRay, t_min: f32, t_max: f32, filter: &F) -> bool {
+    let (mask, t, v, w, det) = woop4(wr, b);
+    if mask == 0 {
+        return false;
+    }
+    let m = mask & (t.simd_gt(f32x4::splat(t_min)) & t.simd_lt(f32x4::splat(t_max))).to_bitmask();
+    if F::ACCEPTS_ALL || m == 0 {
+        return m != 0;
+    }
+    let (va, wa, da) = (v.to_array(), w.to_array(), det.to_array());
+    any_accepted(m, |l| {
+        filter.accepts(b.prim[l], va[l] / da[l], wa[l] / da[l])
+    })
+}
+
+/// Whether `accepts(lane)` holds for some lane of the bit mask `m` (in ascending order,
+/// stopping at the first).
+#[inline(always)]
+fn any_accepted(mut m: u32, mut accepts: impl FnMut(usize) -> bool) -> bool {
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        if accepts(l) {
+            return true;
+        }
+    }
+    false
 }
 
 /// Woop constants of a packet's lanes: the shared-origin 8-lane form when the lanes
@@ -158,33 +187,42 @@ fn leaf_blocks(r: u32) -> (usize, usize) {
     (first, n)
 }
 
-/// Keeps the smaller `(t, prim)` (smaller index on equal `t`).
+/// Keeps the smaller `(t, prim)` (smaller index on equal `t`) if `filter` accepts it.
+/// The filter sees only candidates that would win, so the result is the closest
+/// accepted hit whatever the order candidates come in.
 #[inline(always)]
-fn accept(best: &mut Closest, t: f32, prim: u32, v: f32, w: f32, det: f32) {
+fn accept<F: HitFilter>(
+    best: &mut Closest,
+    t: f32,
+    prim: u32,
+    v: f32,
+    w: f32,
+    det: f32,
+    filter: &F,
+) {
     let better = if best.prim == u32::MAX {
         t < best.t
     } else {
         t < best.t || (t == best.t && prim < best.prim)
     };
     if better {
-        *best = Closest {
-            t,
-            prim,
-            u: v / det,
-            v: w / det,
-        };
+        let (u, v) = (v / det, w / det);
+        if filter.accepts(prim, u, v) {
+            *best = Closest { t, prim, u, v };
+        }
     }
 }
 
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
 #[inline(always)]
-fn leaf_closest_packet<I: Isa>(
+fn leaf_closest_packet<I: Isa, F: HitFilter>(
     b: &TriBlock,
     pw: &mut PacketWoop,
     rays: &RayPacket,
     lanes: u32,
     best: &mut [Closest; PACKET_LANES],
     cull: &mut [f32; PACKET_LANES],
+    filter: &F,
 ) {
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
@@ -208,7 +246,7 @@ fn leaf_closest_packet<I: Isa>(
                 while m != 0 {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    accept(&mut best[l], ta[l], prim, va[l], wa[l], da[l]);
+                    accept(&mut best[l], ta[l], prim, va[l], wa[l], da[l], filter);
                 }
             }
             let mut m = lanes;
@@ -223,15 +261,22 @@ fn leaf_closest_packet<I: Isa>(
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                cull[l] = leaf_closest(b, &pw.lane(rays, l), rays.t_min[l], &mut best[l]);
+                cull[l] = leaf_closest(b, &pw.lane(rays, l), rays.t_min[l], &mut best[l], filter);
             }
         }
     }
 }
 
-/// Any-hit test of a leaf block for the packet lanes `lanes`; returns the lanes hit.
+/// Any-hit test of a leaf block for the packet lanes `lanes`; returns the lanes hit by a
+/// triangle that `filter` accepts.
 #[inline(always)]
-fn leaf_any_packet<I: Isa>(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, lanes: u32) -> u32 {
+fn leaf_any_packet<I: Isa, F: HitFilter>(
+    b: &TriBlock,
+    pw: &mut PacketWoop,
+    rays: &RayPacket,
+    lanes: u32,
+    filter: &F,
+) -> u32 {
     let mut hit = 0;
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
@@ -239,11 +284,25 @@ fn leaf_any_packet<I: Isa>(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, 
             let tmin = f32x8::from(rays.t_min);
             let tmax = f32x8::from(rays.t_max);
             for j in 0..4 {
-                if b.prim[j] == u32::MAX {
+                let prim = b.prim[j];
+                if prim == u32::MAX {
                     break;
                 }
-                let (ok, t, _, _, _) = I::woop8(w8, &rel, j);
-                hit |= ok & lanes & (t.simd_gt(tmin) & t.simd_lt(tmax)).to_bitmask();
+                let (ok, t, v, w, det) = I::woop8(w8, &rel, j);
+                let found = ok & lanes & !hit & (t.simd_gt(tmin) & t.simd_lt(tmax)).to_bitmask();
+                if F::ACCEPTS_ALL {
+                    hit |= found;
+                } else if found != 0 {
+                    let (va, wa, da) = (v.to_array(), w.to_array(), det.to_array());
+                    let mut m = found;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if filter.accepts(prim, va[l] / da[l], wa[l] / da[l]) {
+                            hit |= 1 << l;
+                        }
+                    }
+                }
                 if hit == lanes {
                     break;
                 }
@@ -254,7 +313,7 @@ fn leaf_any_packet<I: Isa>(b: &TriBlock, pw: &mut PacketWoop, rays: &RayPacket, 
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                if leaf_any(b, &pw.lane(rays, l), rays.t_min[l], rays.t_max[l]) {
+                if leaf_any(b, &pw.lane(rays, l), rays.t_min[l], rays.t_max[l], filter) {
                     hit |= 1 << l;
                 }
             }
@@ -391,7 +450,7 @@ impl TriangleBvh {
     }
 
     #[inline(always)]
-    fn intersect_with<I: Isa>(&self, ray: &Ray) -> Option<Hit> {
+    fn intersect_with<I: Isa, F: HitFilter>(&self, ray: &Ray, filter: &F) -> Option<Hit> {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut wr = None;
         let mut best = Closest::new(ray.t_max);
@@ -399,7 +458,7 @@ impl TriangleBvh {
         traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
             let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
             for b in self.leaf(r) {
-                *c = leaf_closest(b, wr, ray.t_min, &mut best);
+                *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
             }
             false
         });
@@ -407,7 +466,7 @@ impl TriangleBvh {
     }
 
     #[inline(always)]
-    fn occluded_with<I: Isa>(&self, ray: &Ray) -> bool {
+    fn occluded_with<I: Isa, F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
         let mut wr = None;
         let mut cull = cull_of(ray.t_max);
@@ -417,14 +476,19 @@ impl TriangleBvh {
             hit = self
                 .leaf(r)
                 .iter()
-                .any(|b| leaf_any(b, wr, ray.t_min, ray.t_max));
+                .any(|b| leaf_any(b, wr, ray.t_min, ray.t_max, filter));
             hit
         });
         hit
     }
 
     #[inline(always)]
-    fn intersect_packet_with<I: Isa>(&self, rays: &RayPacket, hits: &mut HitPacket) {
+    fn intersect_packet_with<I: Isa, F: HitFilter>(
+        &self,
+        rays: &RayPacket,
+        hits: &mut HitPacket,
+        filter: &F,
+    ) {
         let active = rays.active as u32;
         if active == 0 {
             return;
@@ -444,7 +508,7 @@ impl TriangleBvh {
                 |r, lanes, cull| {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     for b in self.leaf(r) {
-                        leaf_closest_packet::<I>(b, pw, rays, lanes, &mut best, cull);
+                        leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
                     }
                 },
             );
@@ -469,7 +533,7 @@ impl TriangleBvh {
     }
 
     #[inline(always)]
-    fn occluded_packet_with<I: Isa>(&self, rays: &RayPacket) -> u8 {
+    fn occluded_packet_with<I: Isa, F: HitFilter>(&self, rays: &RayPacket, filter: &F) -> u8 {
         let active = rays.active as u32;
         if active == 0 {
             return 0;
@@ -489,7 +553,7 @@ impl TriangleBvh {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     let mut m = 0;
                     for b in self.leaf(r) {
-                        m |= leaf_any_packet::<I>(b, pw, rays, lanes & !m);
+                        m |= leaf_any_packet::<I, F>(b, pw, rays, lanes & !m, filter);
                         if m == lanes {
                             break;
                         }
@@ -521,7 +585,7 @@ impl TriangleBvh {
                 v.triangles += blocks.len() as u64 * 4;
                 blocks
                     .iter()
-                    .any(|b| leaf_any(b, &wr, ray.t_min, ray.t_max))
+                    .any(|b| leaf_any(b, &wr, ray.t_min, ray.t_max, &AcceptAll))
             });
         } else {
             let mut best = Closest::new(ray.t_max);
@@ -529,7 +593,7 @@ impl TriangleBvh {
                 v.leaves += 1;
                 for b in self.leaf(r) {
                     v.triangles += 4;
-                    *c = leaf_closest(b, &wr, ray.t_min, &mut best);
+                    *c = leaf_closest(b, &wr, ray.t_min, &mut best, &AcceptAll);
                 }
                 false
             });
@@ -540,67 +604,102 @@ impl TriangleBvh {
 
     /// Closest hit with `t` in `(t_min, t_max)`; among equal `t` the smallest `prim`.
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
-            return unsafe { self.intersect_avx2(ray) };
-        }
-        self.intersect_with::<Sse2>(ray)
+        self.intersect_filtered(ray, AcceptAll)
     }
 
     /// True when some triangle is hit with `t` in `(t_min, t_max)`.
     pub fn occluded(&self, ray: &Ray) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.occluded_avx2(ray) };
-        }
-        self.occluded_with::<Sse2>(ray)
+        self.occluded_filtered(ray, AcceptAll)
     }
 
     /// Closest hits of the active lanes of `rays` (bit-identical to [`Self::intersect`]
     /// per lane). Inactive lanes of `hits` are left unchanged.
     pub fn intersect_packet(&self, rays: &RayPacket, hits: &mut HitPacket) {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.intersect_packet_avx2(rays, hits) };
-        }
-        self.intersect_packet_with::<Sse2>(rays, hits)
+        self.intersect_packet_filtered(rays, hits, AcceptAll)
     }
 
     /// Occlusion of the active lanes: bit `l` set = lane `l` hits something in
     /// `(t_min, t_max)`.
     pub fn occluded_packet(&self, rays: &RayPacket) -> u8 {
+        self.occluded_packet_filtered(rays, AcceptAll)
+    }
+
+    /// [`Self::intersect`] counting only the triangle hits that `filter` accepts: the
+    /// closest hit among them (e.g. an alpha cutout rejects the transparent texels).
+    /// The filter is called with `(prim, u, v)` of candidates only (it need not be called
+    /// for every triangle the ray crosses); it must be a pure function of its arguments
+    /// for the result to be deterministic.
+    pub fn intersect_filtered<F: HitFilter>(&self, ray: &Ray, filter: F) -> Option<Hit> {
         #[cfg(target_arch = "x86_64")]
         if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.occluded_packet_avx2(rays) };
+            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
+            return unsafe { self.intersect_avx2(ray, &filter) };
         }
-        self.occluded_packet_with::<Sse2>(rays)
+        self.intersect_with::<Sse2, F>(ray, &filter)
+    }
+
+    /// [`Self::occluded`] counting only the triangle hits that `filter` accepts.
+    pub fn occluded_filtered<F: HitFilter>(&self, ray: &Ray, filter: F) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect_filtered`.
+            return unsafe { self.occluded_avx2(ray, &filter) };
+        }
+        self.occluded_with::<Sse2, F>(ray, &filter)
+    }
+
+    /// [`Self::intersect_packet`] counting only the triangle hits that `filter` accepts
+    /// (bit-identical to [`Self::intersect_filtered`] per lane).
+    pub fn intersect_packet_filtered<F: HitFilter>(
+        &self,
+        rays: &RayPacket,
+        hits: &mut HitPacket,
+        filter: F,
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect_filtered`.
+            return unsafe { self.intersect_packet_avx2(rays, hits, &filter) };
+        }
+        self.intersect_packet_with::<Sse2, F>(rays, hits, &filter)
+    }
+
+    /// [`Self::occluded_packet`] counting only the triangle hits that `filter` accepts.
+    pub fn occluded_packet_filtered<F: HitFilter>(&self, rays: &RayPacket, filter: F) -> u8 {
+        #[cfg(target_arch = "x86_64")]
+        if self.kernel == Kernel::Avx2 {
+            // SAFETY: as in `intersect_filtered`.
+            return unsafe { self.occluded_packet_avx2(rays, &filter) };
+        }
+        self.occluded_packet_with::<Sse2, F>(rays, &filter)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_avx2(&self, ray: &Ray) -> Option<Hit> {
-        self.intersect_with::<super::isa::Avx2>(ray)
+    unsafe fn intersect_avx2<F: HitFilter>(&self, ray: &Ray, filter: &F) -> Option<Hit> {
+        self.intersect_with::<super::isa::Avx2, F>(ray, filter)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_avx2(&self, ray: &Ray) -> bool {
-        self.occluded_with::<super::isa::Avx2>(ray)
+    unsafe fn occluded_avx2<F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
+        self.occluded_with::<super::isa::Avx2, F>(ray, filter)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_packet_avx2(&self, rays: &RayPacket, hits: &mut HitPacket) {
-        self.intersect_packet_with::<super::isa::Avx2>(rays, hits)
+    unsafe fn intersect_packet_avx2<F: HitFilter>(
+        &self,
+        rays: &RayPacket,
+        hits: &mut HitPacket,
+        filter: &F,
+    ) {
+        self.intersect_packet_with::<super::isa::Avx2, F>(rays, hits, filter)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_packet_avx2(&self, rays: &RayPacket) -> u8 {
-        self.occluded_packet_with::<super::isa::Avx2>(rays)
+    unsafe fn occluded_packet_avx2<F: HitFilter>(&self, rays: &RayPacket, filter: &F) -> u8 {
+        self.occluded_packet_with::<super::isa::Avx2, F>(rays, filter)
     }
 }
