@@ -519,6 +519,7 @@ fn render_tile(
     tile.reset(n, slots);
     // Reading the clock around every packet costs a few percent: only for `--stats`.
     let timing = shade::detailed_timing();
+    let top_level_packets = options.packets && trace::packets_pay(scene);
     let camera = &scene.camera;
     let origin = camera.origin();
     let mut hits = [None::<SceneHit>; PACKET_LANES];
@@ -553,17 +554,7 @@ fn render_tile(
                 }
                 packet.active = active;
                 let t0 = timing.then(Instant::now);
-                if options.packets {
-                    trace::intersect_packet(scene, &packet, &mut hits);
-                } else {
-                    for l in 0..PACKET_LANES {
-                        hits[l] = if active & (1 << l) != 0 {
-                            trace::intersect(scene, &rays[l])
-                        } else {
-                            None
-                        };
-                    }
-                }
+                trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets);
                 let t1 = timing.then(Instant::now);
                 if let (Some(t0), Some(t1)) = (t0, t1) {
                     tile.stats.primary_time += t1 - t0;

@@ -1,7 +1,7 @@
 //! Packets give the answers of single rays: shadow packets from a light (any hit) and camera
-//! packets (closest hit), on the gallery-like scene of many objects (more than the 16 bounded
-//! objects above which the top level is traversed lane by lane for camera rays), and the images
-//! with and without packets are byte-identical in ray tracing.
+//! packets (closest hit), on the gallery-like scene of many objects (the top level traversed as
+//! a packet, the spheres, boxes and planes tested 8 lanes at a time), and the images with and
+//! without packets are byte-identical in ray tracing.
 
 mod common;
 
@@ -79,7 +79,7 @@ fn gallery_like() -> FlatScene {
 #[test]
 fn shadow_packets_from_a_light_block_the_lanes_single_rays_do() {
     let scene = gallery_like();
-    assert!(scene.first_plane > trace::PACKET_TLAS_LIMIT, "many objects");
+    assert!(scene.first_plane > 16, "many objects");
     let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
     let lights = [Vec3::new(-6.0, 9.0, -6.0), Vec3::new(0.0, 12.0, 4.0)];
     let (mut blocked_lanes, mut lanes) = (0, 0);

@@ -8,9 +8,11 @@
 pub mod shapes;
 
 use glam::Vec3;
+use wide::f32x8;
 
 use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::{FlatScene, Object, ObjectShape};
+use shapes::{Hits8, Rays8};
 
 /// The nearest hit of a ray in the scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -121,6 +123,101 @@ fn occludes(scene: &FlatScene, index: u32, ray: &Ray) -> bool {
     }
 }
 
+/// The 8-wide test of an analytic object (sphere, plane, box) against world-space rays, in the
+/// object's space; `None` for triangles and meshes, which are tested otherwise.
+#[inline]
+fn analytic_packet(object: &Object, world: &Rays8) -> Option<Hits8> {
+    let local;
+    let rays = if object.identity {
+        world
+    } else {
+        local = world.transformed(&object.to_object);
+        &local
+    };
+    match object.shape {
+        ObjectShape::Sphere { radius } => Some(shapes::sphere8(rays, radius)),
+        ObjectShape::Plane { normal, offset } => Some(shapes::plane8(rays, normal, offset)),
+        ObjectShape::Cuboid { half } => Some(shapes::cuboid8(rays, half)),
+        ObjectShape::Triangle { .. } | ObjectShape::Mesh { .. } => None,
+    }
+}
+
+/// Closest hits of the `lanes` of `packet` with one object (not a mesh traced as a packet),
+/// shrinking `t_max` and recording the hit of every lane that hits. `origins` holds the
+/// packet's origins and directions in SoA form.
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several SoA arrays at once"
+)]
+#[inline]
+fn intersect_lanes(
+    scene: &FlatScene,
+    index: u32,
+    origins: &Rays8,
+    packet: &mut RayPacket,
+    lanes: u8,
+    hits: &mut [Option<SceneHit>; 8],
+) {
+    let object = &scene.objects[index as usize];
+    let world = Rays8 {
+        t_max: f32x8::from(packet.t_max),
+        ..*origins
+    };
+    if let Some(found) = analytic_packet(object, &world) {
+        let mut m = found.mask & lanes;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            packet.t_max[l] = found.t[l];
+            hits[l] = Some(SceneHit {
+                t: found.t[l],
+                object: index,
+                prim: 0,
+                u: 0.0,
+                v: 0.0,
+            });
+        }
+        return;
+    }
+    for l in 0..PACKET_LANES {
+        if lanes & (1 << l) != 0
+            && let Some(hit) = intersect_object(scene, index, &lane(packet, l))
+        {
+            packet.t_max[l] = hit.t;
+            hits[l] = Some(hit);
+        }
+    }
+}
+
+/// Which of the `lanes` of `packet` one object blocks (any hit; lanes outside `lanes` are 0).
+#[inline]
+fn occludes_lanes(
+    scene: &FlatScene,
+    index: u32,
+    origins: &Rays8,
+    packet: &RayPacket,
+    lanes: u8,
+) -> u8 {
+    let object = &scene.objects[index as usize];
+    if !object.opaque || lanes == 0 {
+        return 0;
+    }
+    let world = Rays8 {
+        t_max: f32x8::from(packet.t_max),
+        ..*origins
+    };
+    if let Some(found) = analytic_packet(object, &world) {
+        return found.mask & lanes;
+    }
+    let mut blocked = 0;
+    for l in 0..PACKET_LANES {
+        if lanes & (1 << l) != 0 && occludes(scene, index, &lane(packet, l)) {
+            blocked |= 1 << l;
+        }
+    }
+    blocked
+}
+
 /// The closest hit of a ray in the scene.
 pub fn intersect(scene: &FlatScene, ray: &Ray) -> Option<SceneHit> {
     let mut best: Option<SceneHit> = None;
@@ -153,20 +250,11 @@ pub fn occluded(scene: &FlatScene, ray: &Ray) -> bool {
 /// Which of up to 8 rays (lanes set in `rays.active`) something opaque blocks within their
 /// `(t_min, t_max)`: per lane the same answer as [`occluded`] (an any-hit answer does not
 /// depend on the order objects are tested in). Built for shadow packets that share an origin.
-#[allow(
-    clippy::needless_range_loop,
-    reason = "a lane indexes several SoA arrays at once"
-)]
 pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
+    let origins = Rays8::from_packet(rays);
     let mut blocked = 0u8;
     for index in scene.first_plane..scene.objects.len() {
-        for l in 0..PACKET_LANES {
-            if rays.active & !blocked & (1 << l) != 0
-                && occludes(scene, index as u32, &lane(rays, l))
-            {
-                blocked |= 1 << l;
-            }
-        }
+        blocked |= occludes_lanes(scene, index as u32, &origins, rays, rays.active & !blocked);
     }
     let mut packet = *rays;
     packet.active &= !blocked;
@@ -178,44 +266,72 @@ pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
     scene
         .tlas
         .intersect_packet(&mut packet, |item, packet, lanes| {
-            for l in 0..PACKET_LANES {
-                if lanes & (1 << l) != 0
-                    && packet.t_max[l] != DONE
-                    && occludes(scene, item, &lane(packet, l))
-                {
-                    blocked |= 1 << l;
-                    packet.t_max[l] = DONE;
-                }
+            let found = occludes_lanes(scene, item, &origins, packet, lanes & !blocked);
+            blocked |= found;
+            let mut m = found;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                packet.t_max[l] = DONE;
             }
         });
     blocked
 }
 
-/// Scenes with more bounded objects than this trace primary packets lane by lane.
-pub const PACKET_TLAS_LIMIT: usize = 16;
-
 /// At most this many active lanes reaching a mesh instance trace it as single rays.
 pub const SINGLE_RAY_THRESHOLD: u32 = 2;
 
+/// Scenes with more mesh instances than this trace camera rays one at a time: closest-first
+/// single rays through the top level cull overlapping instances far better than the packet
+/// traversal (1,000 overlapping bunny instances, 1280×720, 2 threads: 1.3 s single rays, 3.2 s
+/// packets), while spheres, boxes and planes gain from packets (the 56-object gallery: 2.2 s
+/// packets, 2.8 s single rays). The hits are the same either way.
+pub const PACKET_MESH_INSTANCE_LIMIT: usize = 16;
+
+/// Whether camera packets pay in this scene (see [`PACKET_MESH_INSTANCE_LIMIT`]).
+pub fn packets_pay(scene: &FlatScene) -> bool {
+    scene.objects[..scene.first_plane]
+        .iter()
+        .filter(|o| matches!(o.shape, ObjectShape::Mesh { .. }))
+        .nth(PACKET_MESH_INSTANCE_LIMIT)
+        .is_none()
+}
+
 /// Closest hits of up to 8 rays (lanes set in `rays.active`); `hits[l]` is `None` for misses
 /// and inactive lanes. Identical to calling [`intersect`] per lane.
+///
+/// Where [`packets_pay`], the top level is traversed as a packet with an active mask; the
+/// lanes reaching an analytic object are tested 8 at a time ([`shapes::sphere8`] and its
+/// siblings), those reaching a mesh instance go through its BVH as a packet when more than
+/// [`SINGLE_RAY_THRESHOLD`] do. Otherwise each lane is traced alone.
+pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
+    intersect_packet_as(scene, rays, hits, packets_pay(scene));
+}
+
+/// [`intersect_packet`] with the answer of [`packets_pay`] already known (`packets`: trace the
+/// top level as a packet; false: lane by lane). The hits are the same either way.
 #[allow(
     clippy::needless_range_loop,
     reason = "a lane indexes several SoA arrays at once"
 )]
-pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
-    *hits = [None; 8];
-    if scene.first_plane > PACKET_TLAS_LIMIT {
-        // Many objects: closest-first single rays through the top level cull better than the
-        // packet traversal (1,000 overlapping bunny instances, 1 thread: 0.9 s single vs 1.9 s
-        // packets; one 871k-triangle dragon: packets 15 % faster). Same hits either way.
+pub fn intersect_packet_as(
+    scene: &FlatScene,
+    rays: &RayPacket,
+    hits: &mut [Option<SceneHit>; 8],
+    packets: bool,
+) {
+    if !packets {
         for l in 0..PACKET_LANES {
-            if rays.active & (1 << l) != 0 {
-                hits[l] = intersect(scene, &lane(rays, l));
-            }
+            hits[l] = if rays.active & (1 << l) != 0 {
+                intersect(scene, &lane(rays, l))
+            } else {
+                None
+            };
         }
         return;
     }
+    *hits = [None; 8];
+    let origins = Rays8::from_packet(rays);
     let mut packet = *rays;
     scene
         .tlas
@@ -257,24 +373,11 @@ pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<
                     }
                 }
             } else {
-                for l in 0..PACKET_LANES {
-                    if lanes & (1 << l) != 0
-                        && let Some(hit) = intersect_object(scene, item, &lane(packet, l))
-                    {
-                        packet.t_max[l] = hit.t;
-                        hits[l] = Some(hit);
-                    }
-                }
+                intersect_lanes(scene, item, &origins, packet, lanes, hits);
             }
         });
+    let lanes = packet.active;
     for index in scene.first_plane..scene.objects.len() {
-        for l in 0..PACKET_LANES {
-            if packet.active & (1 << l) != 0
-                && let Some(hit) = intersect_object(scene, index as u32, &lane(&packet, l))
-            {
-                packet.t_max[l] = hit.t;
-                hits[l] = Some(hit);
-            }
-        }
+        intersect_lanes(scene, index as u32, &origins, &mut packet, lanes, hits);
     }
 }
