@@ -2,8 +2,8 @@
 //! patterns such as `out/frame_####.png`), and the per-frame loop.
 //!
 //! The scene is parsed and its meshes' BVHs are built once; then, per frame, the animation
-//! system writes the frame's values into the world, `FlatScene::extract` flattens it (objects,
-//! top-level BVH, lights, camera), the frame is rendered and written atomically. Every frame is
+//! system writes the frame's values into the world, `flat::IncrementalExtract` re-extracts
+//! what moved (objects, a refit of the top-level BVH, lights, camera), the frame is rendered and written atomically. Every frame is
 //! a pure function of the scene and its index, so any subset of frames, in any order, on any
 //! number of machines, gives the same files as one run of them all.
 
@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use crate::anim::{self, FrameRange};
 use crate::error::{Error, Result};
 use crate::film::{Film, FilmSpec};
-use crate::flat::{self, FlatScene};
+use crate::flat;
 use crate::render::{self, RenderOptions, RenderStats};
 use crate::scene::{Scene, Settings};
 
@@ -277,7 +277,7 @@ pub struct FrameTiming {
     pub frame: u32,
     /// The animation system (tracks → world).
     pub animate: Duration,
-    /// `FlatScene::extract`: objects, top-level BVH, lights, camera.
+    /// Extraction (`flat::IncrementalExtract`): objects, top-level BVH, lights, camera.
     pub extract: Duration,
     /// Tracing and shading.
     pub render: Duration,
@@ -489,6 +489,8 @@ pub fn render_sequence(
         });
         let mut rendered = Vec::with_capacity(todo.len());
         let mut failed = None;
+        // The first frame flattens the world; the others re-extract what moved.
+        let mut extractor: Option<flat::IncrementalExtract> = None;
         for (done, &frame) in todo.iter().enumerate() {
             let mut timing = FrameTiming {
                 frame,
@@ -506,7 +508,13 @@ pub fn render_sequence(
             }
 
             let t = Instant::now();
-            let flat = FlatScene::extract(scene, &meshes, settings);
+            match extractor.as_mut() {
+                Some(e) => _ = e.update(scene),
+                None => extractor = Some(flat::IncrementalExtract::new(scene, &meshes, settings)),
+            }
+            let Some(flat) = extractor.as_ref().map(flat::IncrementalExtract::flat) else {
+                break;
+            };
             timing.extract = t.elapsed();
 
             let mut film = match given_back.try_recv() {
@@ -520,7 +528,7 @@ pub fn render_sequence(
                     Err(_) => break, // the writer failed; its error is reported below
                 },
             };
-            let stats: RenderStats = renderer.render_into(&flat, &options.film, &mut film, None);
+            let stats: RenderStats = renderer.render_into(flat, &options.film, &mut film, None);
             timing.render = stats.elapsed;
             timing.rays = stats.rays.primary + stats.rays.shadow + stats.rays.secondary;
             rendered.push(timing);

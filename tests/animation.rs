@@ -892,3 +892,116 @@ mod properties {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Incremental extraction: change detection and a refit top-level BVH.
+
+/// Many moving things: a row of spinning boxes (a Repeat whose copies share one Animation), a
+/// sphere that flies through them, a mesh instance, a box that turns transparent (opacity
+/// changes without motion), a still plane and still boxes, under Whitted tracing with shadows.
+const MOVING: &str = r#"(
+    settings: (width: 40, height: 24, mode: Trace, max_depth: 3, fps: 8),
+    entities: [
+        [Camera(eye: (0, 2.5, 7), target: (0, 0.5, 0), fov: 50)],
+        [Plane(normal: (0, 1, 0), offset: 0), Material(diffuse: (0.5, 0.5, 0.5), reflectivity: (0.2, 0.2, 0.2))],
+        [Cuboid(size: (0.6, 0.6, 0.6)), Transform(translation: (-3, 0.5, -1)), Material(diffuse: (0.2, 0.4, 0.8)),
+         Repeat(count: 12, step: (translation: (0.55, 0, 0))),
+         Animation(rotation: Linear([(0, (0, 0, 0)), (1, (30, 200, 10))]))],
+        [Name("flyer"), Sphere(radius: 0.5), Material(diffuse: (0.9, 0.2, 0.1), specular: (0.5, 0.5, 0.5)),
+         Animation(translation: Smooth([(0, (-4, 0.6, 1)), (0.5, (0, 1.5, -1)), (1, (4, 0.4, 0.5))]))],
+        [Mesh(file: "meshes/torus.obj"),
+         Animation(translation: Linear([(0, (2, 1, 1)), (1, (-2, 1.5, 0))]), scale: Linear([(0, (1, 1, 1)), (1, (0.5, 0.5, 0.5))]))],
+        [Cuboid(size: (1, 2, 1)), Transform(translation: (0, 1, -3)),
+         Material(diffuse: (0.8, 0.8, 0.2), ior: 1.3),
+         Animation(material: (transparency: Step([(0, (0, 0, 0)), (0.5, (0.7, 0.7, 0.7))])))],
+        [Sphere(radius: 0.3), Transform(translation: (1.5, 0.3, 2))],
+        [Name("sun"), PointLight(position: (3, 6, 4)), Animation(light: (position: Linear([(0, (3, 6, 4)), (1, (-3, 6, 4))])))],
+    ],
+)"#;
+
+/// Every buffer of a film, as bits (so that NaN and -0 compare by their bytes too).
+fn film_bits(film: &feny::film::Film) -> Vec<u32> {
+    let vectors = [
+        &film.terms,
+        &film.reflected,
+        &film.refracted,
+        &film.normal,
+        &film.albedo,
+    ];
+    let mut bits: Vec<u32> = vectors
+        .iter()
+        .flat_map(|buffer| buffer.iter().flat_map(|v| v.to_array().map(f32::to_bits)))
+        .collect();
+    bits.extend(film.depth.iter().map(|d| d.to_bits()));
+    bits.extend(&film.object);
+    bits.extend(film.rgb8.iter().map(|&b| u32::from(b)));
+    bits
+}
+
+#[test]
+fn incremental_extraction_renders_the_same_bytes_as_a_full_rebuild() {
+    use feny::film::{Film, FilmSpec};
+    use feny::flat::{self, FlatScene, IncrementalExtract};
+    let dir = TempDir::new("incremental");
+    std::fs::create_dir_all(dir.path("meshes")).expect("mesh folder");
+    std::fs::copy(
+        repo().join("scenes/meshes/torus.obj"),
+        dir.path("meshes/torus.obj"),
+    )
+    .expect("copy the torus");
+    let path = dir.write("moving.ron", MOVING);
+    let mut scene = feny::scene::load(&path).expect("loads");
+    let settings = scene.settings;
+    let meshes = flat::build_meshes(&scene);
+    let spec = FilmSpec {
+        terms: true,
+        split: true,
+        aovs: true,
+        rgb8: Some(settings.encoding),
+    };
+    let render = |flat: &FlatScene| {
+        let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
+        feny::render::Renderer::new(feny::render::RenderOptions::default())
+            .render_into(flat, &spec, &mut film, None);
+        film
+    };
+
+    let mut incremental = IncrementalExtract::new(&mut scene, &meshes, settings);
+    // Frames 0..=9 at 8 fps run past the last key (1 s), where nothing moves any more.
+    let mut moved = Vec::new();
+    let mut previous_image = None;
+    for frame in 0..=9u32 {
+        feny::anim::animate_scene(&mut scene, feny::anim::frame_time(frame, settings.fps));
+        let stats = incremental.update(&mut scene);
+        moved.push(stats.moved);
+        let full = FlatScene::extract(&scene, &meshes, settings);
+        let fast = incremental.flat();
+        assert_eq!(fast.objects, full.objects, "frame {frame}: objects");
+        assert_eq!(fast.materials, full.materials, "frame {frame}: materials");
+        assert_eq!(fast.lights, full.lights, "frame {frame}: lights");
+        assert_eq!(
+            fast.tlas.len(),
+            full.tlas.len(),
+            "frame {frame}: TLAS items"
+        );
+        let (a, b) = (render(fast), render(&full));
+        assert!(
+            film_bits(&a) == film_bits(&b),
+            "frame {frame}: a refit TLAS rendered other bytes than a rebuilt one"
+        );
+        assert_ne!(
+            previous_image.as_ref(),
+            Some(&a.rgb8),
+            "frame {frame} is new"
+        );
+        previous_image = Some(a.rgb8);
+        if frame >= 8 {
+            previous_image = None; // past the last key the frames repeat
+        }
+    }
+    // Frame 0 moves the sphere and the torus from their written places (none: the origin) to
+    // their first keys, while the boxes' first key is their written rotation; then the 12 boxes,
+    // the sphere and the torus move each frame up to the last key (frame 8 = 1 s), and after
+    // it nothing does.
+    assert_eq!(moved, [2, 14, 14, 14, 14, 14, 14, 14, 14, 0]);
+}

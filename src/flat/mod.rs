@@ -149,83 +149,7 @@ impl FlatScene {
     /// The system that flattens the world. `meshes` comes from [`build_meshes`] on the same
     /// scene; `settings` may differ from the file's (command-line overrides).
     pub fn extract(scene: &Scene, meshes: &[Arc<MeshAccel>], settings: Settings) -> FlatScene {
-        let world = &scene.world;
-        let mut materials = scene.materials.clone();
-        materials.push(Material::default());
-        let default_material = (materials.len() - 1) as u32;
-
-        // Objects, in file order so ids and output never depend on archetype order.
-        let mut shapes: Vec<(u32, Object)> = Vec::new();
-        for (index, shape, transform, material, mesh_id) in world
-            .query::<(
-                &EntityIndex,
-                &Shape,
-                Option<&Transform>,
-                Option<&MaterialId>,
-                Option<&MeshId>,
-            )>()
-            .iter()
-        {
-            let to_world = transform.map_or(Affine3A::IDENTITY, Transform::matrix);
-            let object_shape = match shape {
-                Shape::Sphere(s) => ObjectShape::Sphere { radius: s.radius },
-                Shape::Plane(p) => {
-                    let length = p.normal.length();
-                    ObjectShape::Plane {
-                        normal: p.normal / length,
-                        offset: p.offset,
-                    }
-                }
-                Shape::Cuboid(c) => ObjectShape::Cuboid { half: c.size * 0.5 },
-                Shape::Triangle(t) => ObjectShape::Triangle {
-                    corners: [t.a, t.b, t.c],
-                },
-                Shape::Mesh(_) => ObjectShape::Mesh {
-                    mesh: mesh_id.map_or(0, |m| m.0),
-                },
-            };
-            let material = match (material, &object_shape) {
-                (Some(m), _) => m.0,
-                (None, ObjectShape::Mesh { .. }) => u32::MAX,
-                (None, _) => default_material,
-            };
-            let opaque = match (material, &object_shape) {
-                (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].opaque,
-                (m, _) => materials[m as usize].transparency == Vec3::ZERO,
-            };
-            let object = Object {
-                shape: object_shape,
-                to_world,
-                to_object: to_world.inverse(),
-                normal_to_world: to_world.matrix3.inverse().transpose(),
-                material,
-                id: index.0,
-                identity: to_world == Affine3A::IDENTITY,
-                opaque,
-            };
-            shapes.push((index.0, object));
-        }
-        shapes.sort_by_key(|(i, _)| *i);
-        let (planes, mut objects): (Vec<Object>, Vec<Object>) = shapes
-            .into_iter()
-            .map(|(_, o)| o)
-            .partition(|o| matches!(o.shape, ObjectShape::Plane { .. }));
-        let boxes: Vec<Aabb> = objects.iter().map(|o| world_bounds(o, meshes)).collect();
-        let first_plane = objects.len();
-        objects.extend(planes);
-        let tlas = Bvh::build(&boxes);
-
-        FlatScene {
-            camera: extract_camera(scene, &settings),
-            lights: extract_lights(world),
-            settings,
-            global_ambient: scene.global_ambient,
-            materials,
-            objects,
-            first_plane,
-            tlas,
-            meshes: meshes.to_vec(),
-        }
+        extract_with_entities(scene, meshes, settings).0
     }
 
     /// The number of term slots: background, emission, global ambient, then per light its
@@ -233,6 +157,290 @@ impl FlatScene {
     pub fn term_slots(&self) -> usize {
         crate::shade::slot_count(self.lights.len())
     }
+}
+
+/// [`FlatScene::extract`], also returning the entity of each object (same order as
+/// `objects`), for [`IncrementalExtract`] to find them again.
+fn extract_with_entities(
+    scene: &Scene,
+    meshes: &[Arc<MeshAccel>],
+    settings: Settings,
+) -> (FlatScene, Vec<hecs::Entity>) {
+    let world = &scene.world;
+
+    // Copy the materials, with the default material last.
+    let mut materials = scene.materials.clone();
+    materials.push(Material::default());
+    let default_material = (materials.len() - 1) as u32;
+
+    // Flatten each shape entity into an object, in file order so that ids and output never
+    // depend on archetype order.
+    let mut shapes: Vec<(u32, hecs::Entity, Object)> = world
+        .query::<(hecs::Entity, ShapeQuery)>()
+        .iter()
+        .map(|(entity, parts)| {
+            let object = flatten_object(parts, &materials, meshes, default_material);
+            (object.id, entity, object)
+        })
+        .collect();
+    shapes.sort_by_key(|(i, _, _)| *i);
+
+    // Put the bounded objects first (the top-level BVH indexes them), the infinite planes after.
+    let (planes, bounded): (Vec<_>, Vec<_>) = shapes
+        .into_iter()
+        .partition(|(_, _, o)| matches!(o.shape, ObjectShape::Plane { .. }));
+    let first_plane = bounded.len();
+    let (entities, objects): (Vec<hecs::Entity>, Vec<Object>) = bounded
+        .into_iter()
+        .chain(planes)
+        .map(|(_, e, o)| (e, o))
+        .unzip();
+
+    // Build the top-level BVH over the bounded objects' world boxes.
+    let boxes: Vec<Aabb> = objects[..first_plane]
+        .iter()
+        .map(|o| world_bounds(o, meshes))
+        .collect();
+    let tlas = Bvh::build(&boxes);
+
+    let flat = FlatScene {
+        camera: extract_camera(scene, &settings),
+        lights: extract_lights(world),
+        settings,
+        global_ambient: scene.global_ambient,
+        materials,
+        objects,
+        first_plane,
+        tlas,
+        meshes: meshes.to_vec(),
+    };
+    (flat, entities)
+}
+
+/// The components a shape entity is flattened from.
+type ShapeQuery<'a> = (
+    &'a EntityIndex,
+    &'a Shape,
+    Option<&'a Transform>,
+    Option<&'a MaterialId>,
+    Option<&'a MeshId>,
+);
+
+/// One shape entity as an object placed in the world. `materials` ends with the default one.
+fn flatten_object(
+    (index, shape, transform, material, mesh_id): (
+        &EntityIndex,
+        &Shape,
+        Option<&Transform>,
+        Option<&MaterialId>,
+        Option<&MeshId>,
+    ),
+    materials: &[Material],
+    meshes: &[Arc<MeshAccel>],
+    default_material: u32,
+) -> Object {
+    let to_world = transform.map_or(Affine3A::IDENTITY, Transform::matrix);
+    let shape = match shape {
+        Shape::Sphere(s) => ObjectShape::Sphere { radius: s.radius },
+        Shape::Plane(p) => ObjectShape::Plane {
+            normal: p.normal / p.normal.length(),
+            offset: p.offset,
+        },
+        Shape::Cuboid(c) => ObjectShape::Cuboid { half: c.size * 0.5 },
+        Shape::Triangle(t) => ObjectShape::Triangle {
+            corners: [t.a, t.b, t.c],
+        },
+        Shape::Mesh(_) => ObjectShape::Mesh {
+            mesh: mesh_id.map_or(0, |m| m.0),
+        },
+    };
+    let material = match (material, &shape) {
+        (Some(m), _) => m.0,
+        (None, ObjectShape::Mesh { .. }) => u32::MAX,
+        (None, _) => default_material,
+    };
+    let mut object = Object {
+        shape,
+        to_world,
+        to_object: to_world.inverse(),
+        normal_to_world: to_world.matrix3.inverse().transpose(),
+        material,
+        id: index.0,
+        identity: to_world == Affine3A::IDENTITY,
+        opaque: true,
+    };
+    object.opaque = is_opaque(&object, materials, meshes);
+    object
+}
+
+/// Whether an object blocks shadow rays: its material is opaque (a mesh without an override:
+/// every material of the mesh is).
+fn is_opaque(object: &Object, materials: &[Material], meshes: &[Arc<MeshAccel>]) -> bool {
+    match (object.material, &object.shape) {
+        (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].opaque,
+        (m, _) => materials[m as usize].transparency == Vec3::ZERO,
+    }
+}
+
+/// A [`FlatScene`] kept up to date across the frames of an animation: each
+/// [`update`](IncrementalExtract::update) re-extracts only the objects whose `Transform`
+/// changed (hecs change detection) and refits the top-level BVH over their new boxes, instead
+/// of flattening the whole world and rebuilding the tree.
+///
+/// The objects, lights, camera and materials are exactly those [`FlatScene::extract`] gives.
+/// The top-level tree is not: a refit tree keeps the leaves of the tree it was built as under
+/// its inner nodes, and visits them in another order. The closest hit does not depend on that
+/// order, except when two objects are hit at exactly the same distance (coincident surfaces),
+/// where the first visited wins in both; `tests/animation.rs` renders sequences both ways and
+/// compares every byte. The tree's quality degrades when objects travel far from where it was
+/// built, so it is rebuilt when its root has grown past [`IncrementalExtract::REBUILD_GROWTH`]
+/// times its built surface area.
+pub struct IncrementalExtract {
+    flat: FlatScene,
+    /// The entity of each object of `flat.objects`, and the object of each entity.
+    entities: Vec<hecs::Entity>,
+    slots: std::collections::HashMap<hecs::Entity, usize>,
+    /// World boxes of the bounded objects, as the top-level BVH was last fitted to.
+    boxes: Vec<Aabb>,
+    transforms: hecs::ChangeTracker<Transform>,
+    /// The surface area of the tree's root when it was built.
+    built_area: f32,
+}
+
+/// What one [`IncrementalExtract::update`] did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct UpdateStats {
+    /// Objects re-extracted because their Transform changed.
+    pub moved: usize,
+    /// Whether the top-level BVH was refitted.
+    pub refitted: bool,
+    /// Whether it was rebuilt (the world's structure changed, or refitting had degraded it).
+    pub rebuilt: bool,
+}
+
+impl IncrementalExtract {
+    /// How much the top-level tree's root may grow in surface area, relative to the tree as
+    /// built, before a refit becomes a rebuild.
+    pub const REBUILD_GROWTH: f32 = 2.0;
+
+    /// Flattens the world as it is now, and starts watching its Transforms.
+    pub fn new(scene: &mut Scene, meshes: &[Arc<MeshAccel>], settings: Settings) -> Self {
+        let (flat, entities) = extract_with_entities(scene, meshes, settings);
+        let mut transforms = hecs::ChangeTracker::new();
+        // The first look sees every Transform as added: that is the state just flattened.
+        drop(transforms.track(&mut scene.world));
+        let mut extract = IncrementalExtract {
+            flat,
+            entities,
+            slots: std::collections::HashMap::new(),
+            boxes: Vec::new(),
+            transforms,
+            built_area: 0.0,
+        };
+        extract.index();
+        extract
+    }
+
+    /// After a full extraction: the entity lookup, the boxes and the tree's built size.
+    fn index(&mut self) {
+        self.slots = self
+            .entities
+            .iter()
+            .enumerate()
+            .map(|(i, &e)| (e, i))
+            .collect();
+        let meshes = &self.flat.meshes;
+        self.boxes = self.flat.objects[..self.flat.first_plane]
+            .iter()
+            .map(|o| world_bounds(o, meshes))
+            .collect();
+        self.built_area = surface_area(&self.flat.tlas.bounds());
+    }
+
+    /// The scene as last extracted.
+    pub fn flat(&self) -> &FlatScene {
+        &self.flat
+    }
+
+    /// Brings the flat scene up to date with the world (after the animation system ran); see
+    /// [`flat`](Self::flat).
+    pub fn update(&mut self, scene: &mut Scene) -> UpdateStats {
+        let mut stats = UpdateStats::default();
+
+        // Find the entities whose Transform changed; a Transform added or removed changes the
+        // world's structure, which a full extraction handles.
+        let mut changes = self.transforms.track(&mut scene.world);
+        let added = changes.added().len();
+        let moved: Vec<hecs::Entity> = changes.changed().map(|(e, _, _)| e).collect();
+        let structural = added + changes.removed().len() > 0;
+        drop(changes);
+        if structural {
+            let meshes = self.flat.meshes.clone();
+            let (flat, entities) = extract_with_entities(scene, &meshes, self.flat.settings);
+            self.flat = flat;
+            self.entities = entities;
+            self.index();
+            stats.rebuilt = true;
+            return stats;
+        }
+
+        // Copy the materials the animation changed; the objects that use one may have
+        // changed opacity.
+        let flat = &mut self.flat;
+        let mut changed_material = false;
+        for (slot, material) in flat.materials.iter_mut().zip(&scene.materials) {
+            if slot != material {
+                *slot = *material;
+                changed_material = true;
+            }
+        }
+        if changed_material {
+            for object in &mut flat.objects {
+                object.opaque = is_opaque(object, &flat.materials, &flat.meshes);
+            }
+        }
+
+        // Re-extract the objects that moved, and their world boxes.
+        let default_material = (flat.materials.len() - 1) as u32;
+        for entity in moved {
+            let Some(&slot) = self.slots.get(&entity) else {
+                continue; // a light or the camera: extracted below
+            };
+            let mut query = scene.world.query_one::<ShapeQuery>(entity);
+            let Ok(parts) = query.get() else {
+                continue;
+            };
+            flat.objects[slot] =
+                flatten_object(parts, &flat.materials, &flat.meshes, default_material);
+            if slot < flat.first_plane {
+                self.boxes[slot] = world_bounds(&flat.objects[slot], &flat.meshes);
+                stats.refitted = true;
+            }
+            stats.moved += 1;
+        }
+
+        // Refit the top-level BVH over the new boxes, or rebuild it if refitting has let it
+        // grow too loose.
+        if stats.refitted {
+            flat.tlas.refit(&self.boxes);
+            if surface_area(&flat.tlas.bounds()) > Self::REBUILD_GROWTH * self.built_area {
+                flat.tlas = Bvh::build(&self.boxes);
+                self.built_area = surface_area(&flat.tlas.bounds());
+                stats.rebuilt = true;
+            }
+        }
+
+        // The camera and the lights are a handful of entities: extract them again.
+        flat.camera = extract_camera(scene, &flat.settings);
+        flat.lights = extract_lights(&scene.world);
+        stats
+    }
+}
+
+/// Surface area of a box (0 for an empty one).
+fn surface_area(b: &Aabb) -> f32 {
+    let d = (b.max - b.min).max(Vec3::ZERO);
+    2.0 * (d.x * d.y + d.y * d.z + d.z * d.x)
 }
 
 /// World-space bounds of a bounded object.
