@@ -5,16 +5,23 @@
 //! lights; ray casting and Whitted ray tracing.
 //!
 //! Data flows one way, and the modules are declared in that order; each imports only from
-//! modules above it:
+//! modules above it (`tests/imports.rs` reads every `crate::` path and keeps it so):
 //!
 //! ```text
 //! scene file ──scene──▶ hecs::World ──flat──▶ FlatScene (BVHs, light arrays, camera)
 //!   ──trace──▶ hits ──shade──▶ term slots ──render──▶ Film ──film──▶ PNG / EXR files
 //! ```
 //!
+//! Two modules hold shared definitions rather than a stage: `slots`, the term-slot layout that
+//! `flat` sizes, `shade` fills and `film`, `relight` and `watch` read; and `film`, the `Film`
+//! type that `render` fills (declared before `render` for that reason). After the stages come
+//! `frames` (animation sequences), `pipeline` (a still or a sequence as one library call, the
+//! layer under `feny render`), `throughput` (`feny bench`) and `watch` (the live preview).
+//!
 //! An animation runs the same stages per frame after `anim::animate` has written the frame's
-//! keyframed values into the world; `frames` drives that loop (range, shard, resume), parsing
-//! the scene and building the mesh BVHs once for all frames.
+//! keyframed values (declared in the scene file, as `scene::animation`) into the world;
+//! `frames` drives that loop (range, shard, resume), parsing the scene and building the mesh
+//! BVHs once for all frames.
 //!
 //! ```
 //! let source = r#"(
@@ -32,21 +39,19 @@
 //! let centre = film.beauty()[(12 * 32 + 16) as usize];
 //! assert!(centre.x > centre.y, "a red sphere lit from the front: {centre}");
 //! ```
-//!
-//! One known exception to the order: `scene` names `anim::Animation`, the component that holds
-//! keyframe tracks, because a scene file declares them; the `anim` system that applies them each
-//! frame is downstream of `scene`.
 #![warn(missing_docs)]
 
 pub mod error;
+pub mod procfs;
+pub mod slots;
 pub mod accel;
 pub mod scene;
 pub mod anim;
 pub mod flat;
 pub mod trace;
 pub mod shade;
-pub mod render;
 pub mod film;
+pub mod render;
 pub mod relight;
 pub mod frames;
 pub mod pipeline;

@@ -336,14 +336,6 @@ pub fn film_spec(settings: &Settings, terms: bool, aov: bool, rgb8: Option<Encod
     }
 }
 
-/// Bytes the system can still give this process (`MemAvailable`), if known.
-pub fn available_memory() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
 /// Refuses, before rendering, full-frame buffers (`films` films of `spec`, plus what writing
 /// them takes) that would not fit in the available memory, naming the option that asks for them.
 fn check_film_memory(
@@ -373,7 +365,7 @@ fn check_film_memory(
     } else {
         "the frame sequence"
     };
-    match available_memory() {
+    match crate::procfs::available_memory() {
         Some(available) if needed > available => Err(Error::Usage(format!(
             "{option} needs {needed} bytes ({:.1} GiB) of full-frame buffers for {w}×{h} pixels with {lights} light{}, but only {available} bytes ({:.1} GiB) are available; lower --width/--height{}",
             needed as f64 / f64::from(1u32 << 30),

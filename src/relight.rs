@@ -22,7 +22,7 @@ use glam::Vec3;
 
 use crate::error::{Error, Result, nearest};
 use crate::film::{self, Film};
-use crate::shade::{self, LightTerm};
+use crate::slots::{self, LightTerm};
 
 /// One `--light NAME=…` request: multiply the light's ambient, diffuse and specular colours,
 /// channel by channel, by `scale`.
@@ -135,7 +135,7 @@ pub fn apply(film: &mut Film, factors: &[Vec3]) {
             continue;
         }
         for t in [LightTerm::Ambient, LightTerm::Diffuse, LightTerm::Specular] {
-            let s = shade::light_slot(l, t);
+            let s = slots::light_slot(l, t);
             for v in &mut film.terms[s * pixels..(s + 1) * pixels] {
                 *v *= m;
             }
@@ -153,10 +153,10 @@ pub fn relit_beauty(film: &Film, factors: &[Vec3]) -> Vec<Vec3> {
     // Per slot, its factor: 1 for the fixed slots, m_l for light l's three.
     let scale: Vec<Vec3> = (0..slots)
         .map(|s| {
-            if s < shade::FIXED_SLOTS {
+            if s < slots::FIXED_SLOTS {
                 Vec3::ONE
             } else {
-                factors[(s - shade::FIXED_SLOTS) / 3]
+                factors[(s - slots::FIXED_SLOTS) / 3]
             }
         })
         .collect();
@@ -166,7 +166,7 @@ pub fn relit_beauty(film: &Film, factors: &[Vec3]) -> Vec<Vec3> {
         let first = c * chunk;
         for (s, &m) in scale.iter().enumerate() {
             let slot = &film.terms[s * pixels + first..s * pixels + first + rows.len()];
-            if s < shade::FIXED_SLOTS {
+            if s < slots::FIXED_SLOTS {
                 rows.iter_mut().zip(slot).for_each(|(o, v)| *o += *v);
             } else {
                 rows.iter_mut().zip(slot).for_each(|(o, v)| *o += m * *v);

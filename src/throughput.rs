@@ -10,10 +10,12 @@
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::accel::{BvhStats, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
+use crate::flat::camera::PinholeCamera;
+use crate::procfs;
 
 /// A pinhole camera as in `shared/spec/camera-and-bench-rays.md`.
 #[derive(Clone, Debug, PartialEq)]
@@ -32,50 +34,74 @@ pub struct BenchCamera {
     pub vfov_deg: f64,
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
-}
-fn normalize(v: [f64; 3]) -> [f64; 3] {
-    let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    [v[0] / l, v[1] / l, v[2] / l]
-}
-
 impl BenchCamera {
-    /// The ray directions in pixel order `p = y * width + x` (row 0 = top), computed in
-    /// f64 exactly as the Embree harness does and rounded once to f32.
+    /// The renderer's pinhole camera for this view (the same rays, bit for bit).
+    pub fn pinhole(&self) -> PinholeCamera {
+        PinholeCamera::new(
+            DVec3::from_array(self.eye),
+            DVec3::from_array(self.target),
+            DVec3::from_array(self.up),
+            self.vfov_deg,
+            self.width,
+            self.height,
+        )
+    }
+
+    /// The ray directions through the pixel centres in pixel order `p = y * width + x`
+    /// (row 0 = top), computed in f64 exactly as the Embree harness does and rounded once
+    /// to f32.
     pub fn directions(&self) -> Vec<Vec3> {
-        let (w, h) = (self.width as f64, self.height as f64);
-        let th = (self.vfov_deg * std::f64::consts::PI / 180.0 / 2.0).tan();
-        let aspect = w / h;
-        let f = normalize(sub(self.target, self.eye));
-        let r = normalize(cross(f, self.up));
-        let u = cross(r, f);
-        let mut out = Vec::with_capacity((self.width * self.height) as usize);
-        for y in 0..self.height {
-            let ny = (1.0 - 2.0 * (y as f64 + 0.5) / h) * th;
-            for x in 0..self.width {
-                let nx = (2.0 * (x as f64 + 0.5) / w - 1.0) * th * aspect;
-                let d = normalize([
-                    (f[0] + nx * r[0]) + ny * u[0],
-                    (f[1] + nx * r[1]) + ny * u[1],
-                    (f[2] + nx * r[2]) + ny * u[2],
-                ]);
-                out.push(Vec3::new(d[0] as f32, d[1] as f32, d[2] as f32));
-            }
-        }
-        out
+        let camera = self.pinhole();
+        (0..self.height)
+            .flat_map(|y| (0..self.width).map(move |x| camera.direction(x, y, 0.5, 0.5)))
+            .collect()
     }
 
     /// The eye rounded to f32 (the origin of every ray).
     pub fn origin(&self) -> Vec3 {
-        Vec3::new(self.eye[0] as f32, self.eye[1] as f32, self.eye[2] as f32)
+        self.pinhole().origin()
+    }
+}
+
+/// What a benchmark pass traces.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum BenchMode {
+    /// Closest hit, one ray at a time.
+    #[value(name = "single")]
+    Single,
+    /// Closest hit, 8-ray packets of 4x2 pixels.
+    #[value(name = "packet8")]
+    Packet8,
+    /// Any hit (occlusion), one ray at a time.
+    #[value(name = "occluded1")]
+    Occluded1,
+    /// Any hit (occlusion), 8-ray packets.
+    #[value(name = "occluded8")]
+    Occluded8,
+}
+
+impl BenchMode {
+    /// Every mode, in the order the Embree harness reports them.
+    pub const ALL: [BenchMode; 4] = [
+        BenchMode::Single,
+        BenchMode::Packet8,
+        BenchMode::Occluded1,
+        BenchMode::Occluded8,
+    ];
+
+    /// The mode's name in reports and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchMode::Single => "single",
+            BenchMode::Packet8 => "packet8",
+            BenchMode::Occluded1 => "occluded1",
+            BenchMode::Occluded8 => "occluded8",
+        }
+    }
+
+    /// Whether it finds the closest hit (else any hit).
+    pub fn is_closest(self) -> bool {
+        matches!(self, BenchMode::Single | BenchMode::Packet8)
     }
 }
 
@@ -90,8 +116,8 @@ pub struct BenchOptions {
     pub build_repeat: usize,
     /// Square tile size in pixels.
     pub tile: u32,
-    /// Modes to trace, from `single`, `packet8`, `occluded1`, `occluded8`.
-    pub modes: Vec<String>,
+    /// Modes to trace, in this order.
+    pub modes: Vec<BenchMode>,
     /// Store the precomputed directions tile by tile, in the order they are traced
     /// (`true`, the default), or in pixel order as the Embree harness does (`false`).
     /// Only the memory layout of the untimed ray generation differs.
@@ -107,9 +133,7 @@ impl Default for BenchOptions {
             threads: 0,
             build_repeat: 3,
             tile: 16,
-            modes: ["single", "packet8", "occluded1", "occluded8"]
-                .map(String::from)
-                .to_vec(),
+            modes: BenchMode::ALL.to_vec(),
             tile_major_rays: true,
             kernel: None,
         }
@@ -292,35 +316,6 @@ impl BenchReport {
     }
 }
 
-/// CPU time counters (Linux `/proc`): (machine busy seconds, own process seconds).
-fn cpu_counters() -> Option<(f64, f64)> {
-    let stat = std::fs::read_to_string("/proc/stat").ok()?;
-    let line = stat.lines().next()?;
-    let v: Vec<f64> = line
-        .split_whitespace()
-        .skip(1)
-        .filter_map(|x| x.parse().ok())
-        .collect();
-    if v.len() < 8 {
-        return None;
-    }
-    // user nice system idle iowait irq softirq steal
-    let busy = v[0] + v[1] + v[2] + v[5] + v[6] + v[7];
-    // own CPU time in ns, summed over our threads (`/proc/self/task/*/schedstat`)
-    let mut own_ns = 0u64;
-    for task in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
-        if let Ok(st) = std::fs::read_to_string(task.path().join("schedstat")) {
-            own_ns += st
-                .split_whitespace()
-                .next()
-                .and_then(|x| x.parse::<u64>().ok())
-                .unwrap_or(0);
-        }
-    }
-    // USER_HZ is 100 on Linux
-    Some((busy / 100.0, own_ns as f64 * 1e-9))
-}
-
 /// Per-pixel result of a pass: `t` (+inf = miss) and triangle (`u32::MAX` = miss),
 /// stored tile-major.
 struct Frame {
@@ -363,14 +358,6 @@ impl Tiles {
     }
 }
 
-#[derive(Clone, Copy, PartialEq)]
-enum Mode {
-    Single,
-    Packet8,
-    Occluded1,
-    Occluded8,
-}
-
 /// `dirs` is tile-major when `tiled` (index `tile * tile_size^2 + local`), else in
 /// pixel order.
 fn trace_pass(
@@ -379,7 +366,7 @@ fn trace_pass(
     dirs: &[Vec3],
     tiled: bool,
     tiles: &Tiles,
-    mode: Mode,
+    mode: BenchMode,
     frame: &mut Frame,
 ) {
     let ts = (tiles.tile * tiles.tile) as usize;
@@ -401,12 +388,12 @@ fn trace_pass(
                 }
             };
             match mode {
-                Mode::Single | Mode::Occluded1 => {
+                BenchMode::Single | BenchMode::Occluded1 => {
                     for y in y0..y1 {
                         for x in x0..x1 {
                             let ray = Ray::new(org, dir(x, y));
                             let k = local(x, y);
-                            if mode == Mode::Single {
+                            if mode == BenchMode::Single {
                                 match bvh.intersect(&ray) {
                                     Some(h) => {
                                         tt[k] = h.t;
@@ -423,7 +410,7 @@ fn trace_pass(
                         }
                     }
                 }
-                Mode::Packet8 | Mode::Occluded8 => {
+                BenchMode::Packet8 | BenchMode::Occluded8 => {
                     let mut y = y0;
                     while y < y1 {
                         let mut x = x0;
@@ -435,7 +422,7 @@ fn trace_pass(
                                     rp.set(l, &Ray::new(org, dir(px, py)));
                                 }
                             }
-                            if mode == Mode::Packet8 {
+                            if mode == BenchMode::Packet8 {
                                 let mut hp = HitPacket::default();
                                 bvh.intersect_packet(&rp, &mut hp);
                                 for l in 0..PACKET_LANES {
@@ -529,14 +516,7 @@ fn run_in_pool(
     let n_pixels = camera.width as usize * camera.height as usize;
     let mut first: Option<Frame> = None;
     let mut modes = Vec::new();
-    for name in &options.modes {
-        let mode = match name.as_str() {
-            "single" => Mode::Single,
-            "packet8" => Mode::Packet8,
-            "occluded1" => Mode::Occluded1,
-            "occluded8" => Mode::Occluded8,
-            _ => continue,
-        };
+    for &mode in &options.modes {
         let mut frame = Frame {
             t: vec![f32::INFINITY; tiles.count * ts],
             prim: vec![u32::MAX; tiles.count * ts],
@@ -554,7 +534,7 @@ fn run_in_pool(
         let mut best = (f64::INFINITY, None);
         let mut cpu_ms: Option<f64> = None;
         for _ in 0..options.repeat.max(1) {
-            let c0 = cpu_counters();
+            let c0 = procfs::cpu_counters();
             let t0 = Instant::now();
             trace_pass(
                 &bvh,
@@ -566,7 +546,7 @@ fn run_in_pool(
                 &mut frame,
             );
             let dt = t0.elapsed().as_secs_f64();
-            let c1 = cpu_counters();
+            let c1 = procfs::cpu_counters();
             let others = match (c0, c1) {
                 (Some((b0, o0)), Some((b1, o1))) => {
                     let own = (o1 - o0) * 1e3;
@@ -581,7 +561,7 @@ fn run_in_pool(
             times.push(dt * 1e3);
         }
         // checksums in pixel order
-        let closest = matches!(mode, Mode::Single | Mode::Packet8);
+        let closest = mode.is_closest();
         let mut hits = 0u64;
         let mut tsum = 0f64;
         let mut diff = 0u64;
@@ -610,7 +590,7 @@ fn run_in_pool(
         }
         let ms_median = median(&mut times);
         modes.push(ModeReport {
-            name: name.clone(),
+            name: mode.name().to_string(),
             mrays_per_s: n_pixels as f64 / best.0 / 1e6,
             ms: best.0 * 1e3,
             ms_median,

@@ -7,7 +7,7 @@ use glam::{DVec3, Vec3};
 use feny::accel::{Kernel, Ray, TriangleBvh, Visits};
 use feny::error::{Error, Result};
 use feny::scene;
-use feny::throughput::{self, BenchCamera, BenchOptions};
+use feny::throughput::{self, BenchCamera, BenchMode, BenchOptions};
 
 /// Arguments of `feny bench`.
 #[derive(clap::Args)]
@@ -42,9 +42,14 @@ pub struct BenchArgs {
     /// Threads (default: all cores).
     #[arg(long, default_value_t = 0)]
     pub threads: usize,
-    /// Comma-separated modes: single, packet8, occluded1, occluded8.
-    #[arg(long, default_value = "single,packet8,occluded1,occluded8")]
-    pub modes: String,
+    /// Comma-separated modes, traced in the order given.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_values = ["single", "packet8", "occluded1", "occluded8"]
+    )]
+    pub modes: Vec<BenchMode>,
     /// Keep the precomputed (untimed) ray directions in pixel order, as the Embree harness does,
     /// instead of tile by tile in trace order. Same rays; only their memory layout differs.
     #[arg(long)]
@@ -120,19 +125,6 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             message: "there are no triangles to trace".into(),
         });
     }
-    let modes: Vec<String> = args
-        .modes
-        .split(',')
-        .map(|m| m.trim().to_string())
-        .collect();
-    if let Some(bad) = modes
-        .iter()
-        .find(|m| !["single", "packet8", "occluded1", "occluded8"].contains(&m.as_str()))
-    {
-        return Err(Error::Usage(format!(
-            "unknown mode `{bad}`: use single, packet8, occluded1, occluded8"
-        )));
-    }
     scene::check_resolution(args.width, args.height).map_err(Error::Usage)?;
     let camera = bench_camera(args, &triangles, scene_camera);
     if (
@@ -167,7 +159,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         repeat: args.repeat.max(1),
         threads: args.threads,
         build_repeat: args.build_repeat.max(1),
-        modes,
+        modes: args.modes.clone(),
         tile_major_rays: !args.pixel_order_rays,
         ..BenchOptions::default()
     };

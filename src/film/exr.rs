@@ -39,7 +39,7 @@ use super::Film;
 use super::atomic::OutputSet;
 use crate::error::{Error, Result};
 use crate::scene::Encoding;
-use crate::shade::{self, LightTerm};
+use crate::slots::{self, LightTerm};
 
 /// The three per-light terms, in slot order, as they appear in channel names.
 pub const LIGHT_TERMS: [(&str, LightTerm); 3] = [
@@ -126,14 +126,14 @@ fn film_channels(film: &Film) -> (Vec<AnyChannel<FlatSamples>>, Vec<String>) {
     rgb_channels(
         &mut channels,
         "background",
-        film.slot(shade::BACKGROUND),
+        film.slot(slots::BACKGROUND),
         RGB,
     );
-    rgb_channels(&mut channels, "emission", film.slot(shade::EMISSION), RGB);
+    rgb_channels(&mut channels, "emission", film.slot(slots::EMISSION), RGB);
     rgb_channels(
         &mut channels,
         "ambient",
-        film.slot(shade::GLOBAL_AMBIENT),
+        film.slot(slots::GLOBAL_AMBIENT),
         RGB,
     );
     for (l, light) in lights.iter().enumerate() {
@@ -141,7 +141,7 @@ fn film_channels(film: &Film) -> (Vec<AnyChannel<FlatSamples>>, Vec<String>) {
             rgb_channels(
                 &mut channels,
                 &format!("{light}.{term}"),
-                film.slot(shade::light_slot(l, t)),
+                film.slot(slots::light_slot(l, t)),
                 RGB,
             );
         }
@@ -303,14 +303,6 @@ fn max_expansion(compression: exr::compression::Compression) -> u64 {
     }
 }
 
-/// Bytes the system can still give this process (`MemAvailable` of `/proc/meminfo`), if known.
-fn available_memory() -> Option<u64> {
-    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
-    let line = info.lines().find(|l| l.starts_with("MemAvailable:"))?;
-    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib * 1024)
-}
-
 /// Reads and checks the header of an AOV file: a regular file; its light names (the
 /// `feny.lights` attribute, else every `<light>.diffuse.R` channel) each with the nine
 /// channels of its terms; decoded pixels no larger than the file's compression can expand
@@ -383,9 +375,9 @@ fn check_header(path: &Path, file: impl std::io::Read, file_size: u64) -> Result
         ));
     }
     // The decoded channels, plus the film built from them (12 bytes per pixel per buffer).
-    let buffers = shade::slot_count(light_names.len()) as u64 + 6;
+    let buffers = slots::slot_count(light_names.len()) as u64 + 6;
     let needed = decoded.saturating_add(pixels.saturating_mul(12).saturating_mul(buffers));
-    if let Some(available) = available_memory()
+    if let Some(available) = crate::procfs::available_memory()
         && needed > available
     {
         return Err(not_feny(
@@ -503,14 +495,14 @@ pub fn read_aov_bytes(path: &Path, bytes: &[u8]) -> Result<AovFile> {
     let set_slot = |film: &mut Film, slot: usize, values: Vec<Vec3>| {
         film.terms[slot * pixels..(slot + 1) * pixels].copy_from_slice(&values);
     };
-    set_slot(&mut film, shade::BACKGROUND, rgb("background", RGB)?);
-    set_slot(&mut film, shade::EMISSION, rgb("emission", RGB)?);
-    set_slot(&mut film, shade::GLOBAL_AMBIENT, rgb("ambient", RGB)?);
+    set_slot(&mut film, slots::BACKGROUND, rgb("background", RGB)?);
+    set_slot(&mut film, slots::EMISSION, rgb("emission", RGB)?);
+    set_slot(&mut film, slots::GLOBAL_AMBIENT, rgb("ambient", RGB)?);
     for (l, light) in light_names.iter().enumerate() {
         for (term, t) in LIGHT_TERMS {
             set_slot(
                 &mut film,
-                shade::light_slot(l, t),
+                slots::light_slot(l, t),
                 rgb(&format!("{light}.{term}"), RGB)?,
             );
         }

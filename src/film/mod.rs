@@ -16,7 +16,7 @@ pub mod png_out;
 use glam::Vec3;
 
 use crate::scene::Encoding;
-use crate::shade::{self, LightTerm};
+use crate::slots::{self, LightTerm};
 
 /// All buffers of one rendered frame, row-major, row 0 at the top.
 #[derive(Debug, Clone, PartialEq)]
@@ -87,7 +87,7 @@ impl FilmSpec {
         let vec3 = std::mem::size_of::<Vec3>() as u64;
         let mut bytes = 0;
         if self.terms {
-            bytes += vec3 * shade::slot_count(lights) as u64;
+            bytes += vec3 * slots::slot_count(lights) as u64;
         }
         if self.split {
             bytes += 2 * vec3;
@@ -128,7 +128,7 @@ impl Film {
     /// A black film with the buffers `spec` asks for (the others empty).
     pub fn with_spec(width: u32, height: u32, light_names: Vec<String>, spec: &FilmSpec) -> Film {
         let pixels = width as usize * height as usize;
-        let slots = shade::slot_count(light_names.len());
+        let slots = slots::slot_count(light_names.len());
         let keep = |on: bool| if on { pixels } else { 0 };
         Film {
             width,
@@ -216,12 +216,12 @@ impl Film {
     /// `"<light>.<ambient|diffuse|specular>"`.
     pub fn component(&self, name: &str) -> Option<Vec<Vec3>> {
         let lights = 0..self.light_names.len();
-        let per_light = |t: LightTerm| lights.clone().map(move |l| shade::light_slot(l, t));
+        let per_light = |t: LightTerm| lights.clone().map(move |l| slots::light_slot(l, t));
         Some(match name {
-            "background" => self.slot(shade::BACKGROUND).to_vec(),
-            "emission" => self.slot(shade::EMISSION).to_vec(),
+            "background" => self.slot(slots::BACKGROUND).to_vec(),
+            "emission" => self.slot(slots::EMISSION).to_vec(),
             "ambient" => self.sum_slots(
-                std::iter::once(shade::GLOBAL_AMBIENT).chain(per_light(LightTerm::Ambient)),
+                std::iter::once(slots::GLOBAL_AMBIENT).chain(per_light(LightTerm::Ambient)),
             ),
             "diffuse" => self.sum_slots(per_light(LightTerm::Diffuse)),
             "specular" => self.sum_slots(per_light(LightTerm::Specular)),
@@ -236,7 +236,7 @@ impl Film {
                     "specular" => LightTerm::Specular,
                     _ => return None,
                 };
-                self.slot(shade::light_slot(l, t)).to_vec()
+                self.slot(slots::light_slot(l, t)).to_vec()
             }
         })
     }

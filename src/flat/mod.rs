@@ -231,7 +231,7 @@ impl FlatScene {
     /// The number of term slots: background, emission, global ambient, then per light its
     /// ambient, diffuse and specular.
     pub fn term_slots(&self) -> usize {
-        crate::shade::slot_count(self.lights.len())
+        crate::slots::slot_count(self.lights.len())
     }
 }
 

@@ -459,8 +459,8 @@ pub enum Component {
     SpotLight(SpotLight),
     /// See [`Camera`].
     Camera(Camera),
-    /// See [`crate::anim::Animation`]: keyframed tracks of the entity's other components.
-    Animation(crate::anim::Animation),
+    /// See [`crate::scene::animation::Animation`]: keyframed tracks of the entity's other components.
+    Animation(crate::scene::animation::Animation),
     /// `Prefab("name")`: the components of the scene's prefab `name` (see `scene::compose`).
     Prefab(String),
     /// See [`super::compose::Repeat`]: copies of the entity.

@@ -116,8 +116,8 @@ pub struct Settings {
     pub fps: f32,
     /// Animation: the frames a sequence renders when `--frames` is not given, e.g.
     /// `"0..=119"` or `"0..120"`. Default: none (then `duration`).
-    #[serde(default, deserialize_with = "crate::anim::frame_range")]
-    pub frames: Option<crate::anim::FrameRange>,
+    #[serde(default, deserialize_with = "crate::scene::animation::frame_range")]
+    pub frames: Option<crate::scene::animation::FrameRange>,
     /// Animation: the length in seconds, > 0; the default frame range is then
     /// `0..round(duration · fps)`. Default: none (then the last keyframe's time).
     #[serde(default, deserialize_with = "positive_option")]

@@ -5,6 +5,7 @@
 //! `entities`. Nothing downstream of this module parses text; only this module and `systems`
 //! touch the world.
 
+pub mod animation;
 pub mod components;
 pub mod compose;
 pub mod file;
@@ -191,7 +192,11 @@ impl<'a> Spawner<'a> {
         let mut has_name = false;
         let mut name: Option<(String, std::ops::Range<usize>, usize)> = None;
         let mut material_span = (0..0, 0);
-        let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>, usize)> = None;
+        let mut animation: Option<(
+            &crate::scene::animation::Animation,
+            std::ops::Range<usize>,
+            usize,
+        )> = None;
         for (component, origin) in entry.components.iter().zip(&entry.origins) {
             let word = component_word(component);
             self.at(origin.source);
@@ -374,7 +379,7 @@ impl<'a> Spawner<'a> {
     fn animation(
         &mut self,
         b: &mut hecs::EntityBuilder,
-        a: &crate::anim::Animation,
+        a: &crate::scene::animation::Animation,
         span: std::ops::Range<usize>,
     ) -> Result<()> {
         let source = self.source;
@@ -648,7 +653,7 @@ fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
     }
     if let Some(duration) = s.duration {
         let frames = f64::from(duration) * f64::from(s.fps);
-        if frames.round() > f64::from(crate::anim::MAX_FRAMES) {
+        if frames.round() > f64::from(crate::scene::animation::MAX_FRAMES) {
             return Err(Diagnostic::at_bytes(
                 path,
                 source,
@@ -656,7 +661,7 @@ fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
                 format!(
                     "a duration of {duration:?} s at {:?} fps is more than the {} frames one run renders",
                     s.fps,
-                    crate::anim::MAX_FRAMES
+                    crate::scene::animation::MAX_FRAMES
                 ),
                 "this setting",
             )

@@ -16,39 +16,12 @@ use glam::Vec3;
 use crate::accel::{Ray, RayPacket};
 use crate::flat::{FlatScene, ObjectShape};
 use crate::scene::{Material, Mode};
+// The slot layout is `slots`'; re-exported while other modules still name it through `shade`.
+pub use crate::slots::{
+    BACKGROUND, EMISSION, FIXED_SLOTS, GLOBAL_AMBIENT, LightTerm, light_slot, slot_count,
+};
 use crate::trace::{self, SceneHit};
 use lighting::SurfacePoint;
-
-/// Slot of rays that hit nothing.
-pub const BACKGROUND: usize = 0;
-/// Slot of `k_e`.
-pub const EMISSION: usize = 1;
-/// Slot of `k_a * I_ga`.
-pub const GLOBAL_AMBIENT: usize = 2;
-/// Slots before the per-light ones.
-pub const FIXED_SLOTS: usize = 3;
-
-/// Which of a light's three terms.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum LightTerm {
-    /// `k_a * I_la` (attenuated).
-    Ambient = 0,
-    /// `k_d * I_ld · max(0, n·L)`.
-    Diffuse = 1,
-    /// `k_s * I_ls · spec`.
-    Specular = 2,
-}
-
-/// The slot of light `light`'s `term`.
-#[inline]
-pub const fn light_slot(light: usize, term: LightTerm) -> usize {
-    FIXED_SLOTS + 3 * light + term as usize
-}
-
-/// The number of slots for `lights` lights.
-pub const fn slot_count(lights: usize) -> usize {
-    FIXED_SLOTS + 3 * lights
-}
 
 /// A sample's auxiliary values at the first hit (AOVs).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -12,7 +12,7 @@ use crate::film::{self, Film, FilmSpec};
 use crate::flat::{self, FlatScene};
 use crate::render::{RenderOptions, RenderStats, Renderer};
 use crate::scene::{Encoding, Mode, Scene, Settings};
-use crate::shade;
+use crate::slots;
 
 /// Which pass of the progressive loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -93,7 +93,7 @@ pub struct Frame {
 impl Frame {
     /// Number of term slots (the buffers hold two more: reflected, refracted).
     pub fn slots(&self) -> usize {
-        shade::slot_count(self.light_names.len())
+        slots::slot_count(self.light_names.len())
     }
 }
 

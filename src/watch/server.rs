@@ -252,7 +252,7 @@ fn frame_json(id: u64, f: &Frame, changed_at_ms: f64, ready_ms: f64) -> serde_js
         "mode": match f.mode { Mode::Cast => "ray casting", Mode::Trace => "ray tracing" },
         "encoding": match f.encoding { Encoding::Srgb => "srgb", Encoding::Direct => "direct" },
         "slots": f.slots(),
-        "fixed_slots": crate::shade::FIXED_SLOTS,
+        "fixed_slots": crate::slots::FIXED_SLOTS,
         "lights": lights,
         "render_ms": f.stats.elapsed.as_secs_f64() * 1e3,
         "rays": rays,
