@@ -22,6 +22,61 @@ use crate::trace::{self, SceneHit};
 /// Tile edge in pixels.
 pub const TILE: u32 = 16;
 
+/// An image cut into square tiles, numbered row by row: the units of parallel work (the
+/// renderer's, with [`TILE`]; `feny bench` traces in the same tiles).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tiles {
+    /// Image width in pixels.
+    pub width: u32,
+    /// Image height in pixels.
+    pub height: u32,
+    /// Tile edge in pixels.
+    pub size: u32,
+    /// Tiles per row.
+    pub across: u32,
+    /// Rows of tiles.
+    pub down: u32,
+}
+
+impl Tiles {
+    /// The tiles of a `width`×`height` image with edge `size` (at least 1); the last column
+    /// and row may be partial.
+    pub fn new(width: u32, height: u32, size: u32) -> Tiles {
+        let size = size.max(1);
+        Tiles {
+            width,
+            height,
+            size,
+            across: width.div_ceil(size),
+            down: height.div_ceil(size),
+        }
+    }
+
+    /// The number of tiles.
+    pub fn count(&self) -> u32 {
+        self.across * self.down
+    }
+
+    /// The top-left pixel of tile `tile`.
+    pub fn origin(&self, tile: u32) -> (u32, u32) {
+        (
+            (tile % self.across) * self.size,
+            (tile / self.across) * self.size,
+        )
+    }
+
+    /// The pixels of tile `tile` as `(x0, y0, x1, y1)`, `x1` and `y1` excluded.
+    pub fn rect(&self, tile: u32) -> (u32, u32, u32, u32) {
+        let (x0, y0) = self.origin(tile);
+        (
+            x0,
+            y0,
+            (x0 + self.size).min(self.width),
+            (y0 + self.size).min(self.height),
+        )
+    }
+}
+
 /// How to render (not what: that is the scene's settings).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct RenderOptions {
@@ -284,8 +339,8 @@ impl Renderer {
         let start = Instant::now();
         let (width, height) = (scene.settings.width, scene.settings.height);
         film.fit(width, height, &scene.lights.names, spec);
-        let tiles_x = width.div_ceil(TILE);
-        let tiles_y = height.div_ceil(TILE);
+        let tiles = Tiles::new(width, height, TILE);
+        let (tiles_x, tiles_y) = (tiles.across, tiles.down);
         let pool = thread_pool(self.options.threads);
         let run = |f: &(dyn Fn() + Sync)| match &pool {
             Some(pool) => pool.install(f),
@@ -330,7 +385,7 @@ impl Renderer {
                         if cancel.is_some_and(|c| c.load(std::sync::atomic::Ordering::Relaxed)) {
                             return;
                         }
-                        let (x0, y0) = ((tile % tiles_x) * TILE, (tile / tiles_x) * TILE);
+                        let (x0, y0) = tiles.origin(tile);
                         let slot = rayon::current_thread_index().unwrap_or(0) % scratch.len();
                         // Uncontended: one scratch per worker thread.
                         let Ok(mut s) = scratch[slot].lock() else {
@@ -608,6 +663,22 @@ fn render_tile(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn tiles_cover_the_image_row_by_row_with_partial_edges() {
+        let tiles = Tiles::new(40, 20, 16);
+        assert_eq!((tiles.across, tiles.down, tiles.count()), (3, 2, 6));
+        assert_eq!(tiles.rect(0), (0, 0, 16, 16));
+        assert_eq!(tiles.rect(2), (32, 0, 40, 16));
+        assert_eq!(tiles.rect(4), (16, 16, 32, 20));
+        let area: u32 = (0..tiles.count())
+            .map(|t| {
+                let (x0, y0, x1, y1) = tiles.rect(t);
+                (x1 - x0) * (y1 - y0)
+            })
+            .sum();
+        assert_eq!(area, 40 * 20);
+    }
 
     #[test]
     fn samples_are_stratified_and_reproducible() {

@@ -1,7 +1,7 @@
 //! The throughput benchmark behind `feny bench`: BVH build time and memory, then
 //! primary-ray throughput for single rays, 8-ray packets (4x2 pixels) and occlusion,
-//! on exactly the rays of the Embree anchor harness (`shared/anchors/embree/README.md`,
-//! "Ray specification"): computed in f64 in the written order, rounded once to f32.
+//! on exactly the rays of the renderer's camera ([`PinholeCamera`], which an Embree harness
+//! reproduces): computed in f64 in the written order, rounded once to f32.
 //!
 //! Tracing runs on a rayon pool of `threads` threads over 16x16 tiles; one untimed
 //! warm-up pass, then `repeat` timed passes, the best reported. Ray generation is not
@@ -16,8 +16,10 @@ use rayon::prelude::*;
 use crate::accel::{BvhStats, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
 use crate::flat::camera::PinholeCamera;
 use crate::procfs;
+use crate::render::Tiles;
 
-/// A pinhole camera as in `shared/spec/camera-and-bench-rays.md`.
+/// A view to benchmark: the renderer's pinhole camera ([`BenchCamera::pinhole`]) at one ray per
+/// pixel centre.
 #[derive(Clone, Debug, PartialEq)]
 pub struct BenchCamera {
     /// Image width in pixels.
@@ -323,41 +325,6 @@ struct Frame {
     prim: Vec<u32>,
 }
 
-struct Tiles {
-    width: u32,
-    height: u32,
-    tile: u32,
-    tiles_x: u32,
-    count: usize,
-}
-
-impl Tiles {
-    fn new(width: u32, height: u32, tile: u32) -> Self {
-        let tiles_x = width.div_ceil(tile);
-        let tiles_y = height.div_ceil(tile);
-        Tiles {
-            width,
-            height,
-            tile,
-            tiles_x,
-            count: (tiles_x * tiles_y) as usize,
-        }
-    }
-    /// Pixel rectangle of tile `i`: (x0, y0, x1, y1).
-    fn rect(&self, i: usize) -> (u32, u32, u32, u32) {
-        let tx = i as u32 % self.tiles_x;
-        let ty = i as u32 / self.tiles_x;
-        let x0 = tx * self.tile;
-        let y0 = ty * self.tile;
-        (
-            x0,
-            y0,
-            (x0 + self.tile).min(self.width),
-            (y0 + self.tile).min(self.height),
-        )
-    }
-}
-
 /// `dirs` is tile-major when `tiled` (index `tile * tile_size^2 + local`), else in
 /// pixel order.
 fn trace_pass(
@@ -369,7 +336,7 @@ fn trace_pass(
     mode: BenchMode,
     frame: &mut Frame,
 ) {
-    let ts = (tiles.tile * tiles.tile) as usize;
+    let ts = (tiles.size * tiles.size) as usize;
     let w = tiles.width;
     frame
         .t
@@ -378,8 +345,8 @@ fn trace_pass(
         .enumerate()
         .with_max_len(1)
         .for_each(|(i, (tt, tp))| {
-            let (x0, y0, x1, y1) = tiles.rect(i);
-            let local = |x: u32, y: u32| ((y - y0) * tiles.tile + (x - x0)) as usize;
+            let (x0, y0, x1, y1) = tiles.rect(i as u32);
+            let local = |x: u32, y: u32| ((y - y0) * tiles.size + (x - x0)) as usize;
             let dir = |x: u32, y: u32| {
                 if tiled {
                     dirs[i * ts + local(x, y)]
@@ -500,9 +467,9 @@ fn run_in_pool(
     let mut dirs = camera.directions();
     let org = camera.origin();
     if options.tile_major_rays {
-        let mut t = vec![Vec3::ZERO; tiles.count * ts];
-        for i in 0..tiles.count {
-            let (x0, y0, x1, y1) = tiles.rect(i);
+        let mut t = vec![Vec3::ZERO; tiles.count() as usize * ts];
+        for i in 0..tiles.count() as usize {
+            let (x0, y0, x1, y1) = tiles.rect(i as u32);
             for y in y0..y1 {
                 for x in x0..x1 {
                     t[i * ts + ((y - y0) * tile + (x - x0)) as usize] =
@@ -518,8 +485,8 @@ fn run_in_pool(
     let mut modes = Vec::new();
     for &mode in &options.modes {
         let mut frame = Frame {
-            t: vec![f32::INFINITY; tiles.count * ts],
-            prim: vec![u32::MAX; tiles.count * ts],
+            t: vec![f32::INFINITY; tiles.count() as usize * ts],
+            prim: vec![u32::MAX; tiles.count() as usize * ts],
         };
         trace_pass(
             &bvh,
@@ -567,7 +534,7 @@ fn run_in_pool(
         let mut diff = 0u64;
         for y in 0..camera.height {
             for x in 0..camera.width {
-                let ti = ((y / tile) * tiles.tiles_x + x / tile) as usize;
+                let ti = ((y / tile) * tiles.sizes_x + x / tile) as usize;
                 let k = ti * ts + ((y % tile) * tile + x % tile) as usize;
                 let hit = frame.prim[k] != u32::MAX;
                 if hit {

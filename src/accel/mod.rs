@@ -1,7 +1,7 @@
 //! Ray-tracing acceleration structures: a bottom-level BVH over triangles
 //! ([`TriangleBvh`]) and a generic top-level BVH over boxes ([`Bvh`]).
 //!
-//! Design (see `RESULTS-feny.md` for the measurements behind it):
+//! Design (see `docs/benchmarks.md` for the measurements behind it):
 //! * build: binned SAH (Wald 2007, "On fast construction of SAH-based bounding volume
 //!   hierarchies"), all three axes binned (32/16/8 bins by node size), leaf cost
 //!   counted in blocks of 4 triangles (as Embree's `sahBlockSize = 4`), parallel with

@@ -174,7 +174,7 @@ impl PacketWoop {
 }
 
 /// Most 4-triangle blocks in one leaf (2 and 4 were measured: less memory, but
-/// slower packets, see RESULTS-feny.md).
+/// slower packets, see `docs/benchmarks.md`).
 const MAX_LEAF_BLOCKS: usize = 1;
 /// Leaf reference: `LEAF_BIT | (blocks - 1) << BLOCK_COUNT_SHIFT | first block`.
 const BLOCK_COUNT_SHIFT: u32 = 27;

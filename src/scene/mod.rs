@@ -2,8 +2,8 @@
 //!
 //! [`load`] reads a RON scene, checks every value as it parses (so errors point at the value),
 //! resolves material names, loads each mesh file once, and spawns one entity per entry of
-//! `entities`. Nothing downstream of this module parses text; only this module and `systems`
-//! touch the world.
+//! `entities`. Nothing downstream of this module parses text; the world is written only here
+//! and by the `anim` system.
 
 pub mod animation;
 pub mod components;
