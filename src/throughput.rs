@@ -534,7 +534,7 @@ fn run_in_pool(
         let mut diff = 0u64;
         for y in 0..camera.height {
             for x in 0..camera.width {
-                let ti = ((y / tile) * tiles.sizes_x + x / tile) as usize;
+                let ti = ((y / tile) * tiles.across + x / tile) as usize;
                 let k = ti * ts + ((y % tile) * tile + x % tile) as usize;
                 let hit = frame.prim[k] != u32::MAX;
                 if hit {
