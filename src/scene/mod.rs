@@ -2,9 +2,10 @@
 //!
 //! [`load`] reads a RON scene, checks every value as it parses (so errors point at the value),
 //! resolves material names, loads each mesh file once, and spawns one entity per entry of
-//! `entities`. Nothing downstream of this module parses text; only this module and `systems`
-//! touch the world.
+//! `entities`. Nothing downstream of this module parses text; the world is written only here
+//! and by the `anim` system.
 
+pub mod animation;
 pub mod components;
 pub mod compose;
 mod diagnose;
@@ -214,7 +215,11 @@ impl<'a> Spawner<'a> {
         let mut has_name = false;
         let mut name: Option<(String, std::ops::Range<usize>, usize)> = None;
         let mut material_span = (0..0, 0);
-        let mut animation: Option<(&crate::anim::Animation, std::ops::Range<usize>, usize)> = None;
+        let mut animation: Option<(
+            &crate::scene::animation::Animation,
+            std::ops::Range<usize>,
+            usize,
+        )> = None;
         for (component, origin) in entry.components.iter().zip(&entry.origins) {
             let word = component_word(component);
             self.at(origin.source);
@@ -402,7 +407,7 @@ impl<'a> Spawner<'a> {
     fn animation(
         &mut self,
         b: &mut hecs::EntityBuilder,
-        a: &crate::anim::Animation,
+        a: &crate::scene::animation::Animation,
         span: std::ops::Range<usize>,
     ) -> Result<()> {
         let source = self.source;
@@ -610,7 +615,7 @@ fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
     }
     if let Some(duration) = s.duration {
         let frames = f64::from(duration) * f64::from(s.fps);
-        if frames.round() > f64::from(crate::anim::MAX_FRAMES) {
+        if frames.round() > f64::from(crate::scene::animation::MAX_FRAMES) {
             return Err(Diagnostic::at_bytes(
                 path,
                 source,
@@ -618,7 +623,7 @@ fn check_settings(path: &Path, source: &str, s: &Settings) -> Result<()> {
                 format!(
                     "a duration of {duration:?} s at {:?} fps is more than the {} frames one run renders",
                     s.fps,
-                    crate::anim::MAX_FRAMES
+                    crate::scene::animation::MAX_FRAMES
                 ),
                 "this setting",
             )
