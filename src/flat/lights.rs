@@ -37,6 +37,9 @@ pub struct SpotLight {
     pub axis: Vec3,
     /// `cos β`: a point is lit when `cos δ > cos β` (that is, `δ < β`).
     pub cos_half_angle: f32,
+    /// `cos(β − edge)` (`edge` clamped to `β`): inside this the cone is at full strength; it
+    /// equals `cos_half_angle` for the hard cone.
+    pub cos_full: f32,
     /// `r` of `cos^r δ`.
     pub exponent: u32,
     /// Ambient, diffuse, specular intensities.

@@ -337,6 +337,11 @@ fn extract_lights(world: &hecs::World) -> Lights {
                 position: m.transform_point3(s.position),
                 axis: m.transform_vector3(s.axis).normalize(),
                 cos_half_angle: s.half_angle.to_radians().cos(),
+                cos_full: if s.edge > 0.0 {
+                    (s.half_angle - s.edge.min(s.half_angle)).to_radians().cos()
+                } else {
+                    s.half_angle.to_radians().cos()
+                },
                 exponent: s.exponent,
                 colors,
                 attenuation: s.attenuation,

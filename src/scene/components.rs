@@ -343,6 +343,10 @@ pub struct SpotLight {
     /// `r` of the `cos^r δ` falloff, an integer >= 0; 0 is constant inside the cone. Default 0.
     #[serde(default)]
     pub exponent: u32,
+    /// Soft edge in degrees, >= 0: the cone fades out between `half_angle - edge` and
+    /// `half_angle` (smoothstep in `cos δ`). Default 0, the hard cone.
+    #[serde(default, deserialize_with = "validate::non_negative")]
+    pub edge: f32,
     /// `I_la`, RGB >= 0. Default `(0, 0, 0)`.
     #[serde(default, deserialize_with = "validate::color")]
     pub ambient: Vec3,

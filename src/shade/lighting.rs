@@ -61,16 +61,37 @@ pub fn attenuation(coefficients: Vec3, distance: f32) -> f32 {
     }
 }
 
-/// Spotlight factor `s = cos^r δ` if `δ < β`, else 0, where `cos δ = a · (−L)`.
+/// Spotlight factor `s = cos^r δ` if `δ < β`, else 0, where `cos δ = a · (−L)`; with a soft
+/// edge (`cos_full > cos_half_angle`, the cosine of `β − edge`) times
+/// [`smoothstep`]`(cos β, cos(β − edge), cos δ)` between the two cones. The hard cone
+/// (`cos_full == cos_half_angle`) never reaches the smoothstep, so it stays bit-exact.
 #[inline]
-pub fn spot_factor(axis: Vec3, to_light: Vec3, cos_half_angle: f32, exponent: u32) -> f32 {
+pub fn spot_factor(
+    axis: Vec3,
+    to_light: Vec3,
+    cos_half_angle: f32,
+    cos_full: f32,
+    exponent: u32,
+) -> f32 {
     let cos_delta = axis.dot(-to_light);
     if cos_delta > cos_half_angle {
         // powi(0) is 1, so r = 0 is constant intensity inside the cone.
-        cos_delta.powi(exponent as i32)
+        let s = cos_delta.powi(exponent as i32);
+        if cos_delta < cos_full {
+            s * smoothstep(cos_half_angle, cos_full, cos_delta)
+        } else {
+            s
+        }
     } else {
         0.0
     }
+}
+
+/// `t²(3 − 2t)` with `t = (x − e0)/(e1 − e0)` clamped to [0, 1] (GLSL's smoothstep).
+#[inline]
+pub fn smoothstep(e0: f32, e1: f32, x: f32) -> f32 {
+    let t = ((x - e0) / (e1 - e0)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
 }
 
 /// `spec_l`: Phong `max(0, R·V)^shininess`, `R = 2(n·L)n − L`, or Blinn–Phong
@@ -198,7 +219,13 @@ pub fn spot(
         return LightTerms::default();
     }
     let factor = attenuation(light.attenuation, distance)
-        * spot_factor(light.axis, to_light, light.cos_half_angle, light.exponent);
+        * spot_factor(
+            light.axis,
+            to_light,
+            light.cos_half_angle,
+            light.cos_full,
+            light.exponent,
+        );
     light_terms(
         &light.colors,
         material,
@@ -320,14 +347,14 @@ mod tests {
         let light = Vec3::new(0.0, 4.0, 0.0);
         let s_at = |x: f32| {
             let (l, _) = toward(Vec3::new(x, 0.0, 0.0), light);
-            spot_factor(axis, l, cos_beta, 8)
+            spot_factor(axis, l, cos_beta, cos_beta, 8)
         };
         assert_eq!(s_at(0.0), 1.0);
         assert!(close(s_at(1.0), 0.784_664_9));
         assert_eq!(s_at(3.0), 0.0);
         // r = 0: constant inside the cone.
         let (l, _) = toward(Vec3::new(1.0, 0.0, 0.0), light);
-        assert_eq!(spot_factor(axis, l, cos_beta, 0), 1.0);
+        assert_eq!(spot_factor(axis, l, cos_beta, cos_beta, 0), 1.0);
     }
 
     #[test]
