@@ -12,6 +12,7 @@
 //! term in its own buffer.
 
 use glam::Vec3;
+use wide::f32x8;
 
 use crate::flat::lights::{DirectionalLight, PointLight, SpotLight};
 use crate::scene::{LightColors, Material, SpecularModel};
@@ -73,7 +74,12 @@ pub fn spot_factor(
     cos_full: f32,
     exponent: u32,
 ) -> f32 {
-    let cos_delta = axis.dot(-to_light);
+    spot_cone(axis.dot(-to_light), cos_half_angle, cos_full, exponent)
+}
+
+/// The cone factor of [`spot_factor`] for a known `cos δ`.
+#[inline]
+fn spot_cone(cos_delta: f32, cos_half_angle: f32, cos_full: f32, exponent: u32) -> f32 {
     if cos_delta > cos_half_angle {
         // powi(0) is 1, so r = 0 is constant intensity inside the cone.
         let s = cos_delta.powi(exponent as i32);
@@ -235,6 +241,217 @@ pub fn spot(
         visible,
         model,
     )
+}
+
+/// Up to 8 shaded points in structure-of-arrays form: geometry and the per-hit material
+/// coefficients (`k_a`, `k_d`, `k_s`, shininess), so that a coefficient may vary per hit
+/// (textures) without a material per lane.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SurfacePoints8 {
+    /// Positions, `[axis][lane]`.
+    pub position: [[f32; 8]; 3],
+    /// Unit shading normals facing the viewer, `[axis][lane]`.
+    pub normal: [[f32; 8]; 3],
+    /// Unit vectors toward the ray origins, `[axis][lane]`.
+    pub to_viewer: [[f32; 8]; 3],
+    /// `k_a` per hit, `[channel][lane]`.
+    pub ambient: [[f32; 8]; 3],
+    /// `k_d` per hit, `[channel][lane]`.
+    pub diffuse: [[f32; 8]; 3],
+    /// `k_s` per hit, `[channel][lane]`.
+    pub specular: [[f32; 8]; 3],
+    /// Shininess per hit.
+    pub shininess: [f32; 8],
+}
+
+impl SurfacePoints8 {
+    /// Writes lane `l`: a point and the coefficients shading uses there.
+    #[inline]
+    pub fn set(&mut self, l: usize, point: &SurfacePoint, material: &Material) {
+        fn put(v: &mut [[f32; 8]; 3], l: usize, x: Vec3) {
+            for (k, axis) in v.iter_mut().enumerate() {
+                axis[l] = x[k];
+            }
+        }
+        put(&mut self.position, l, point.position);
+        put(&mut self.normal, l, point.normal);
+        put(&mut self.to_viewer, l, point.to_viewer);
+        put(&mut self.ambient, l, material.ambient);
+        put(&mut self.diffuse, l, material.diffuse);
+        put(&mut self.specular, l, material.specular);
+        self.shininess[l] = material.shininess;
+    }
+}
+
+/// One light's terms at 8 points, per channel.
+#[derive(Debug, Clone, Copy)]
+pub struct LightTerms8 {
+    /// `f_att · s · k_a * I_la`.
+    pub ambient: [f32x8; 3],
+    /// `f_att · s · k_d * I_ld · max(0, n·L)`.
+    pub diffuse: [f32x8; 3],
+    /// `f_att · s · k_s * I_ls · spec`.
+    pub specular: [f32x8; 3],
+}
+
+impl LightTerms8 {
+    /// The terms of lane `l`.
+    #[inline]
+    pub fn lane(&self, l: usize) -> LightTerms {
+        let pick =
+            |v: &[f32x8; 3]| Vec3::new(v[0].to_array()[l], v[1].to_array()[l], v[2].to_array()[l]);
+        LightTerms {
+            ambient: pick(&self.ambient),
+            diffuse: pick(&self.diffuse),
+            specular: pick(&self.specular),
+        }
+    }
+}
+
+/// Three rows of 8 lanes as SIMD vectors.
+#[inline(always)]
+fn load(v: &[[f32; 8]; 3]) -> [f32x8; 3] {
+    v.map(f32x8::from)
+}
+
+/// `a·b` per lane in glam's order, `(x·x + y·y) + z·z`.
+#[inline(always)]
+fn dot8(a: &[f32x8; 3], b: &[f32x8; 3]) -> f32x8 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// `Vec3::normalize_or_zero` per lane: `v · (1/|v|)` where that reciprocal is finite and
+/// positive, else zero.
+#[inline(always)]
+fn normalize_or_zero8(v: &[f32x8; 3]) -> [f32x8; 3] {
+    let rcp = f32x8::ONE / dot8(v, v).sqrt();
+    let ok = rcp.simd_lt(f32x8::splat(f32::INFINITY)) & rcp.simd_gt(f32x8::ZERO);
+    v.map(|c| ok.select(c * rcp, f32x8::ZERO))
+}
+
+/// `f32::max(x, 0)` per lane (a NaN gives 0, as `f32::max` does).
+#[inline(always)]
+fn max0(x: f32x8) -> f32x8 {
+    x.simd_gt(f32x8::ZERO).select(x, f32x8::ZERO)
+}
+
+/// `scale * k * light` per channel, as `f32 * Vec3 * Vec3` computes it.
+#[inline(always)]
+fn scaled(scale: f32x8, k: &[f32x8; 3], light: Vec3) -> [f32x8; 3] {
+    std::array::from_fn(|c| scale * k[c] * f32x8::splat(light[c]))
+}
+
+/// [`light_terms`] (always visible) at 8 points, lane for lane the same operations; lanes in
+/// `void` get all-zero terms (a light at the point itself).
+#[inline]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the scalar function's inputs, in SoA form"
+)]
+fn light_terms8(
+    colors: &LightColors,
+    s: &SurfacePoints8,
+    to_light: &[f32x8; 3],
+    factor: f32x8,
+    void: f32x8,
+    model: SpecularModel,
+) -> LightTerms8 {
+    let zero = f32x8::ZERO;
+    let (normal, to_viewer) = (load(&s.normal), load(&s.to_viewer));
+    let unlit = void | factor.simd_eq(zero);
+    let ambient = scaled(factor, &load(&s.ambient), colors.ambient).map(|c| void.select(zero, c));
+    let n_dot_l_raw = dot8(&normal, to_light);
+    let n_dot_l = max0(n_dot_l_raw);
+    let diffuse =
+        scaled(factor * n_dot_l, &load(&s.diffuse), colors.diffuse).map(|c| unlit.select(zero, c));
+    // `spec_l`: the cosine in SoA, its power lane by lane (`powf` has no bit-exact SIMD twin).
+    let cosine = match model {
+        SpecularModel::Phong => {
+            let twice = f32x8::splat(2.0) * n_dot_l_raw;
+            let reflected: [f32x8; 3] = std::array::from_fn(|k| twice * normal[k] - to_light[k]);
+            dot8(&reflected, &to_viewer)
+        }
+        SpecularModel::BlinnPhong => {
+            let half = normalize_or_zero8(&std::array::from_fn(|k| to_light[k] + to_viewer[k]));
+            dot8(&normal, &half)
+        }
+    };
+    let lit = n_dot_l_raw.simd_gt(zero).to_bitmask();
+    let light_dark = colors.specular == Vec3::ZERO;
+    let (cosine, ks) = (cosine.to_array(), &s.specular);
+    let mut spec = [0.0f32; 8];
+    let mut dark = [0.0f32; 8];
+    for l in 0..8 {
+        if light_dark || (ks[0][l] == 0.0 && ks[1][l] == 0.0 && ks[2][l] == 0.0) {
+            dark[l] = f32::from_bits(u32::MAX);
+        } else if lit & (1 << l) != 0 {
+            spec[l] = cosine[l].max(0.0).powf(s.shininess[l]);
+        }
+    }
+    // Lanes whose k_s or I_ls is zero get exactly zero, as the scalar code skips them.
+    let no_specular = unlit | f32x8::from(dark);
+    let specular = scaled(
+        factor * f32x8::from(spec),
+        &load(&s.specular),
+        colors.specular,
+    )
+    .map(|c| no_specular.select(zero, c));
+    LightTerms8 {
+        ambient,
+        diffuse,
+        specular,
+    }
+}
+
+/// Unit vectors and distances from 8 points to `light`, and the lanes where the distance is
+/// zero or not finite (the scalar functions give those all-zero terms).
+#[inline(always)]
+fn toward8(p: &[f32x8; 3], light: Vec3) -> ([f32x8; 3], f32x8, f32x8) {
+    let d: [f32x8; 3] = std::array::from_fn(|k| f32x8::splat(light[k]) - p[k]);
+    let distance = dot8(&d, &d).sqrt();
+    let finite = distance.simd_lt(f32x8::splat(f32::INFINITY)) & distance.simd_ne(f32x8::ZERO);
+    (d.map(|c| c / distance), distance, !finite)
+}
+
+/// [`attenuation`] per lane.
+#[inline(always)]
+fn attenuation8(c: Vec3, distance: f32x8) -> f32x8 {
+    let denominator =
+        f32x8::splat(c.x) + f32x8::splat(c.y) * distance + f32x8::splat(c.z) * distance * distance;
+    let inverse = f32x8::ONE / denominator;
+    let clamped = inverse.simd_lt(f32x8::ONE).select(inverse, f32x8::ONE);
+    denominator.simd_le(f32x8::ZERO).select(f32x8::ONE, clamped)
+}
+
+/// [`point`] (visible) at 8 points.
+pub fn point8(light: &PointLight, s: &SurfacePoints8, model: SpecularModel) -> LightTerms8 {
+    let (to_light, distance, void) = toward8(&load(&s.position), light.position);
+    let factor = attenuation8(light.attenuation, distance);
+    light_terms8(&light.colors, s, &to_light, factor, void, model)
+}
+
+/// [`directional`] (visible) at 8 points.
+pub fn directional8(
+    light: &DirectionalLight,
+    s: &SurfacePoints8,
+    model: SpecularModel,
+) -> LightTerms8 {
+    let to_light = light.to_light.to_array().map(f32x8::splat);
+    light_terms8(&light.colors, s, &to_light, f32x8::ONE, f32x8::ZERO, model)
+}
+
+/// [`spot`] (visible) at 8 points; the cone's power lane by lane (`powi`, as the scalar code).
+pub fn spot8(light: &SpotLight, s: &SurfacePoints8, model: SpecularModel) -> LightTerms8 {
+    let (to_light, distance, void) = toward8(&load(&s.position), light.position);
+    let a = light.axis;
+    let cos_delta = (f32x8::splat(a.x) * -to_light[0]
+        + f32x8::splat(a.y) * -to_light[1]
+        + f32x8::splat(a.z) * -to_light[2])
+        .to_array();
+    let cone =
+        cos_delta.map(|c| spot_cone(c, light.cos_half_angle, light.cos_full, light.exponent));
+    let factor = attenuation8(light.attenuation, distance) * f32x8::from(cone);
+    light_terms8(&light.colors, s, &to_light, factor, void, model)
 }
 
 #[cfg(test)]

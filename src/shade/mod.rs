@@ -315,6 +315,9 @@ pub fn shade_sample(
 pub struct PacketShading {
     rays: [Option<(Ray, SceneHit)>; 8],
     surfaces: [Option<Surface>; 8],
+    /// The lanes' points and per-hit coefficients (`k_a`, `k_d`, `k_s`, shininess), in SoA
+    /// form for the 8-wide light loop; filled from each hit's `Surface::material`.
+    pub points: lighting::SurfacePoints8,
     /// Lane-major: the terms of light `i` (point, then directional, then spot lights) in lane
     /// `l` are at `l * lights + i`.
     terms: Vec<lighting::LightTerms>,
@@ -344,7 +347,8 @@ pub fn prepare_packet(
     prep.terms.clear();
     prep.terms.resize(8 * n, lighting::LightTerms::default());
     let shadow = ShadowCounter::default();
-    // Each lane's surface and unshadowed terms; directional shadow rays one by one.
+    // Reconstruct each lane's surface, and gather the points and coefficients in SoA form.
+    let mut lit = 0u8;
     for l in 0..8 {
         prep.surfaces[l] = None;
         prep.rays[l] = None;
@@ -353,30 +357,47 @@ pub fn prepare_packet(
         };
         prep.rays[l] = Some((rays[l], hit));
         let surface = surface_at(scene, &rays[l], &hit);
-        let (m, p) = (&surface.material, &surface.point);
-        let terms = &mut prep.terms[l * n..(l + 1) * n];
-        let mut i = 0;
-        for light in &lights.point {
-            terms[i] = lighting::point(light, m, p, model, true);
-            i += 1;
-        }
-        for light in &lights.directional {
-            let mut t = lighting::directional(light, m, p, model, true);
-            if tracing
-                && t.needs_visibility()
-                && !visible_direction(scene, &surface, light.to_light, &shadow)
-            {
-                t.diffuse = Vec3::ZERO;
-                t.specular = Vec3::ZERO;
-            }
-            terms[i] = t;
-            i += 1;
-        }
-        for light in &lights.spot {
-            terms[i] = lighting::spot(light, m, p, model, true);
-            i += 1;
-        }
+        prep.points.set(l, &surface.point, &surface.material);
         prep.surfaces[l] = Some(surface);
+        lit |= 1 << l;
+    }
+    // Every light's unshadowed terms at the 8 points at once (the same operations as the
+    // single-point functions, so the same bits); directional shadow rays one by one.
+    let store = |i: usize, terms: &lighting::LightTerms8, prep: &mut PacketShading| {
+        for l in 0..8 {
+            if lit & (1 << l) != 0 {
+                prep.terms[l * n + i] = terms.lane(l);
+            }
+        }
+    };
+    let mut i = 0;
+    for light in &lights.point {
+        let terms = lighting::point8(light, &prep.points, model);
+        store(i, &terms, prep);
+        i += 1;
+    }
+    for light in &lights.directional {
+        let terms = lighting::directional8(light, &prep.points, model);
+        store(i, &terms, prep);
+        if tracing {
+            for l in 0..8 {
+                let t = &mut prep.terms[l * n + i];
+                if lit & (1 << l) != 0
+                    && t.needs_visibility()
+                    && let Some(surface) = &prep.surfaces[l]
+                    && !visible_direction(scene, surface, light.to_light, &shadow)
+                {
+                    t.diffuse = Vec3::ZERO;
+                    t.specular = Vec3::ZERO;
+                }
+            }
+        }
+        i += 1;
+    }
+    for light in &lights.spot {
+        let terms = lighting::spot8(light, &prep.points, model);
+        store(i, &terms, prep);
+        i += 1;
     }
     if tracing {
         // Point and spot lights: one shadow packet per light, from the light.
