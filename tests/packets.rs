@@ -4,6 +4,7 @@
 //! without packets are byte-identical in ray tracing.
 
 mod common;
+mod rng;
 
 use feny::accel::{Ray, RayPacket};
 use feny::film::{Film, FilmSpec};
@@ -11,22 +12,7 @@ use feny::flat::FlatScene;
 use feny::render::{RenderOptions, Renderer};
 use feny::trace;
 use glam::Vec3;
-
-/// xorshift64*: reproducible test values.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.next()
-    }
-}
+use rng::Rng;
 
 /// A floor, a back wall, a grid of 36 spheres (some scaled, every fifth a mirror), 12 boxes
 /// (some rotated), two point lights, a spotlight and a directional light.

@@ -5,38 +5,13 @@
 //! lane exactly at the light), spotlights with hard and soft edges and exponents 0 to 12,
 //! directional lights, both specular models.
 
+mod rng;
+
 use feny::flat::lights::{DirectionalLight, PointLight, SpotLight};
 use feny::scene::{LightColors, Material, SpecularModel};
 use feny::shade::lighting::{self, LightTerms, LightTerms8, SurfacePoint, SurfacePoints8};
 use glam::Vec3;
-
-/// xorshift64*: reproducible test values.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.next()
-    }
-
-    fn vec(&mut self, r: f32) -> Vec3 {
-        Vec3::new(self.range(-r, r), self.range(-r, r), self.range(-r, r))
-    }
-
-    fn color(&mut self) -> Vec3 {
-        Vec3::new(self.next(), self.next(), self.next())
-    }
-
-    fn pick(&mut self, n: u32) -> u32 {
-        ((self.next() * n as f32) as u32).min(n - 1)
-    }
-}
+use rng::Rng;
 
 fn colors(rng: &mut Rng) -> LightColors {
     LightColors {

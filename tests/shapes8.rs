@@ -4,33 +4,12 @@
 //! plane, zero direction components, unnormalised directions and cut-off intervals. Also the
 //! SoA move into object space against glam's `transform_point3` / `mul_vec3`.
 
+mod rng;
+
 use feny::accel::{Ray, RayPacket};
 use feny::trace::shapes::{self, Hits8, Rays8};
 use glam::{Affine3A, Quat, Vec3};
-
-/// xorshift64*: reproducible test values.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f32 {
-        self.0 ^= self.0 >> 12;
-        self.0 ^= self.0 << 25;
-        self.0 ^= self.0 >> 27;
-        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 40) as f32 / (1u64 << 24) as f32
-    }
-
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.next()
-    }
-
-    fn vec(&mut self, r: f32) -> Vec3 {
-        Vec3::new(self.range(-r, r), self.range(-r, r), self.range(-r, r))
-    }
-
-    fn pick(&mut self, n: u32) -> u32 {
-        ((self.next() * n as f32) as u32).min(n - 1)
-    }
-}
+use rng::Rng;
 
 /// A random search interval: mostly `(0, ∞)`, sometimes cut off on either side.
 fn interval(rng: &mut Rng) -> (f32, f32) {

@@ -89,12 +89,12 @@ fn the_fade_is_strictly_between_the_hard_cone_and_zero() {
         let (point, s) = pixel(&soft, &soft_film, x, 32);
         let (_, h) = pixel(&hard, &hard_film, x, 32);
         let degrees = cos_delta(point).acos().to_degrees();
-        if degrees < 19.9 || degrees > 30.1 {
+        if !(19.9..=30.1).contains(&degrees) {
             assert_eq!(
                 s, h,
                 "outside the fade the soft cone is the hard one (δ = {degrees}°)"
             );
-        } else if degrees > 20.1 && degrees < 29.9 {
+        } else if (20.1..29.9).contains(&degrees) {
             assert!(s > 0.0 && s < h, "δ = {degrees}°: {s} not in (0, {h})");
             in_fade += 1;
         }
@@ -122,7 +122,7 @@ fn a_negative_edge_is_a_located_error() {
     assert_eq!(
         format!("{e}"),
         format!(
-            "{}: -5 must be a finite number >= 0",
+            "{}: `edge` of the spotlight of entity 3 must be a finite number >= 0, found -5",
             common::location("s.ron", &text, offset)
         )
     );
