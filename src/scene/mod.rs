@@ -89,7 +89,10 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
     if source.starts_with('\u{feff}') {
         source.drain(..'\u{feff}'.len_utf8());
     }
+    // Parse the file and its includes; expand prefabs and repetitions into plain entities.
     let composed = compose::compose(path, source)?;
+
+    // Spawn one entity per entry, resolving material names and loading each mesh once.
     let file = &composed.root;
     let mut spawner = Spawner::new(&composed.sources, file);
     let mut world = hecs::World::new();
@@ -104,6 +107,7 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         mesh_material_base,
         ..
     } = spawner;
+    // Check what only the whole scene can show: a camera, and settings that can be rendered.
     let sources = composed.sources.iter().map(|s| s.path.clone()).collect();
     let source = composed
         .sources
@@ -205,6 +209,7 @@ impl<'a> Spawner<'a> {
             Component::Name(n) => Some(n.as_str()),
             _ => None,
         });
+        // Add each component, refusing a second one of a kind.
         let mut b = hecs::EntityBuilder::new();
         b.add(EntityIndex(index as u32));
         let mut shape: Option<&'static str> = None;
@@ -369,6 +374,8 @@ impl<'a> Spawner<'a> {
                 }
             }
         }
+        // Check the entity as a whole: what its Animation animates, unique light names, no
+        // Material without a shape.
         if let Some((a, span, source)) = animation {
             self.at(source);
             self.animation(&mut b, a, span)?;
