@@ -271,20 +271,24 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
     let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
     let mut orders = [[0u8; SMALL_SWEEP]; 3];
     let mut best = (f64::INFINITY, 0usize, 0usize);
+    let mut centres = [[0f32; 4]; SMALL_SWEEP];
+    for (c, pr) in centres.iter_mut().zip(prims.iter()) {
+        *c = centre(pr).to_array();
+    }
     for (a, ord) in orders.iter_mut().enumerate() {
-        let key = |i: u8| centre(&prims[i as usize]).as_array()[a];
+        // insertion sort by centroid (stable), keys read from the precomputed centres
+        let mut keys = [0f32; SMALL_SWEEP];
         for i in 0..n {
-            ord[i] = i as u8;
-        }
-        for i in 1..n {
-            let x = ord[i];
-            let kx = key(x);
+            let x = i as u8;
+            let kx = centres[i][a];
             let mut j = i;
-            while j > 0 && key(ord[j - 1]) > kx {
+            while j > 0 && keys[j - 1] > kx {
                 ord[j] = ord[j - 1];
+                keys[j] = keys[j - 1];
                 j -= 1;
             }
             ord[j] = x;
+            keys[j] = kx;
         }
         let mut rcost = [0f64; SMALL_SWEEP];
         let (mut lo, mut hi) = (INF4, NINF4);
@@ -424,21 +428,31 @@ fn split(
     }
     let (_, a, k) = best;
     let k = k as i32;
-    // in-place partition of both arrays, with the bounds of both sides
+    // In-place partition of both arrays (Hoare: each primitive is classified once and
+    // only misplaced pairs are swapped), with the bounds of both sides
+    let goes_left = |pr: &PrimRef| m.bin(pr)[a] < k;
     let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
     let mut i = 0;
     let mut j = n;
-    while i < j {
-        let pr = prims[i];
-        if m.bin(&pr)[a] < k {
-            li.grow(&pr);
+    loop {
+        while i < j && goes_left(&prims[i]) {
+            li.grow(&prims[i]);
             i += 1;
-        } else {
-            ri.grow(&pr);
-            j -= 1;
-            prims.swap(i, j);
-            ids.swap(i, j);
         }
+        while i < j && !goes_left(&prims[j - 1]) {
+            ri.grow(&prims[j - 1]);
+            j -= 1;
+        }
+        if i >= j {
+            break;
+        }
+        // prims[i] goes right and prims[j - 1] goes left
+        prims.swap(i, j - 1);
+        ids.swap(i, j - 1);
+        li.grow(&prims[i]);
+        ri.grow(&prims[j - 1]);
+        i += 1;
+        j -= 1;
     }
     if i == 0 || i == n {
         median_split(prims, p)
