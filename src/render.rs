@@ -558,6 +558,8 @@ fn store_tile(
     }
 }
 
+/// Renders one tile into `tile`: camera packets of 4×2 pixels per sample, their closest hits,
+/// then their shading into the tile's term slots and AOV sums.
 fn render_tile(
     scene: &FlatScene,
     options: &RenderOptions,
@@ -588,6 +590,7 @@ fn render_tile(
         // 4×2 pixel blocks: lane l is pixel (bx + l % 4, by + l / 4).
         for by in (0..h).step_by(2) {
             for bx in (0..w).step_by(4) {
+                // Generate the block's camera rays.
                 let mut active = 0u8;
                 let mut packet = RayPacket {
                     origin: [[origin.x; 8], [origin.y; 8], [origin.z; 8]],
@@ -608,6 +611,7 @@ fn render_tile(
                     active |= 1 << l;
                 }
                 packet.active = active;
+                // Find their closest hits.
                 let t0 = timing.then(Instant::now);
                 trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets);
                 let t1 = timing.then(Instant::now);
@@ -615,6 +619,8 @@ fn render_tile(
                     tile.stats.primary_time += t1 - t0;
                 }
                 tile.stats.rays.primary += u64::from(active.count_ones());
+                // Shade the hits: light terms and shadow packets for all lanes, then each lane's
+                // slots, secondary rays and AOVs.
                 shade::prepare_packet(
                     scene,
                     &rays,
