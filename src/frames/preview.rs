@@ -1,6 +1,9 @@
-//! The animated PNG preview of a rendered range.
+//! The animated PNG preview of a rendered range: each frame read back and shrunk with the
+//! `image` crate, then written as one APNG.
 
 use std::path::Path;
+
+use image::RgbImage;
 
 use crate::anim::FrameRange;
 use crate::error::{Error, Result};
@@ -8,9 +11,10 @@ use crate::error::{Error, Result};
 use super::{frame_path, missing_frames};
 
 /// Writes an animated PNG (APNG, which browsers play) of the range's frames, read back from
-/// the files of `pattern`, each shrunk by an integer factor to at most `max_width` pixels
-/// wide, played at `fps`. Returns the number of frames, or the frames that are missing
-/// (e.g. still being rendered by other shards), in which case nothing is written.
+/// the files of `pattern`, each shrunk by an integer factor (averaging blocks of pixels) to at
+/// most `max_width` pixels wide, played at `fps`. Returns the number of frames, or the frames
+/// that are missing (e.g. still being rendered by other shards), in which case nothing is
+/// written. Only the shrunk frames are kept in memory.
 pub fn write_preview(
     pattern: &Path,
     range: FrameRange,
@@ -22,21 +26,32 @@ pub fn write_preview(
     if !missing.is_empty() {
         return Ok(Err(missing));
     }
+
+    // Read and shrink each frame; all must have the first one's size
+    let mut first_size = None;
     let mut frames = Vec::with_capacity(range.len() as usize);
     for f in range.start..range.end {
         let path = frame_path(pattern, f);
-        let (w, h, rgb) = crate::film::png_out::read_rgb8(&path)
-            .map_err(|e| Error::io(&path, "cannot read a frame for the preview", e))?;
-        frames.push((w, h, rgb));
+        let image = image::open(&path)
+            .map_err(|e| {
+                let e = std::io::Error::other(e);
+                Error::io(&path, "cannot read a frame for the preview", e)
+            })?
+            .into_rgb8();
+        let size = image.dimensions();
+        if *first_size.get_or_insert(size) != size {
+            return Err(Error::Usage(
+                "the frames differ in size; render them with the same --width/--height".into(),
+            ));
+        }
+        frames.push(shrink(&image, max_width));
     }
-    let (w, h) = (frames[0].0, frames[0].1);
-    if frames.iter().any(|f| (f.0, f.1) != (w, h)) {
-        return Err(Error::Usage(
-            "the frames differ in size; render them with the same --width/--height".into(),
-        ));
-    }
-    let factor = w.div_ceil(max_width.max(1)).max(1);
-    let (pw, ph) = ((w / factor).max(1), (h / factor).max(1));
+    let Some(first) = frames.first() else {
+        return Ok(Ok(0));
+    };
+    let (pw, ph) = first.dimensions();
+
+    // Write them as one APNG
     let delay_ms = (1000.0 / f64::from(fps)).round().clamp(1.0, 65535.0) as u16;
     let count = frames.len();
     crate::film::atomic::write_file(out, |file| {
@@ -50,10 +65,9 @@ pub fn write_preview(
             .set_frame_delay(delay_ms, 1000)
             .map_err(std::io::Error::other)?;
         let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-        for (_, _, rgb) in &frames {
-            let small = shrink(rgb, w, factor, pw, ph);
+        for small in &frames {
             writer
-                .write_image_data(&small)
+                .write_image_data(small.as_raw())
                 .map_err(std::io::Error::other)?;
         }
         writer.finish().map_err(std::io::Error::other)
@@ -61,26 +75,39 @@ pub fn write_preview(
     Ok(Ok(count))
 }
 
-/// Box-filters 8-bit RGB by an integer factor.
-fn shrink(rgb: &[u8], width: u32, factor: u32, pw: u32, ph: u32) -> Vec<u8> {
+/// The image shrunk by the smallest integer factor that makes it at most `max_width` wide,
+/// each output pixel the mean of its block.
+fn shrink(image: &RgbImage, max_width: u32) -> RgbImage {
+    let (w, h) = image.dimensions();
+    let factor = w.div_ceil(max_width.max(1)).max(1);
     if factor == 1 {
-        return rgb.to_vec();
+        return image.clone();
     }
-    let mut out = Vec::with_capacity((pw * ph * 3) as usize);
-    let n = factor * factor;
-    for y in 0..ph {
-        for x in 0..pw {
-            for c in 0..3 {
-                let mut sum = 0u32;
-                for dy in 0..factor {
-                    for dx in 0..factor {
-                        let i = (((y * factor + dy) * width + x * factor + dx) * 3 + c) as usize;
-                        sum += u32::from(rgb[i]);
-                    }
-                }
-                out.push(((sum + n / 2) / n) as u8);
+    image::imageops::thumbnail(image, (w / factor).max(1), (h / factor).max(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shrinking_averages_blocks_by_an_integer_factor() {
+        // 4×2 pixels: a black and a white 2×2 block side by side, shrunk to 2 wide.
+        let image = RgbImage::from_fn(4, 2, |x, _| {
+            if x < 2 {
+                image::Rgb([0, 0, 0])
+            } else {
+                image::Rgb([255, 255, 255])
             }
-        }
+        });
+        let small = shrink(&image, 2);
+        assert_eq!(small.dimensions(), (2, 1));
+        assert_eq!(small.get_pixel(0, 0).0, [0, 0, 0]);
+        assert_eq!(small.get_pixel(1, 0).0, [255, 255, 255]);
+        // A checkerboard averages to mid grey; a narrow enough image is kept as it is.
+        let checker = RgbImage::from_fn(2, 2, |x, y| image::Rgb([((x + y) % 2 * 255) as u8; 3]));
+        let grey = shrink(&checker, 1).get_pixel(0, 0).0[0];
+        assert!((127..=128).contains(&grey), "{grey}");
+        assert_eq!(shrink(&checker, 2), checker);
     }
-    out
 }
