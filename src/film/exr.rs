@@ -58,7 +58,7 @@ pub const ENCODING_ATTRIBUTE: &str = "feny.encoding";
 const MAX_LIGHT_NAME: usize = 200;
 
 /// Light names made usable as channel prefixes: an empty name becomes `light<N>` (its slot), a
-/// NUL byte becomes `_`, an over-long name is cut at [`MAX_LIGHT_NAME`] bytes, and a name
+/// NUL byte becomes `_`, an over-long name is cut at `MAX_LIGHT_NAME` (200) bytes, and a name
 /// already taken by an earlier light gets `#2`, `#3`, … appended, so every light has its own
 /// channels and `--light NAME=…` always means one light. Dots are kept: channel names are
 /// split at their last two dots, so `desk.lamp.diffuse.R` is light `desk.lamp`.
