@@ -4,8 +4,10 @@
 //! camera blocks and incoherent random ones).
 #![allow(clippy::needless_range_loop)]
 
+#[path = "accel_common/mod.rs"]
+mod common;
+
 use feny::accel::{Aabb, Hit, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh, brute};
-use feny::throughput::BenchCamera;
 use glam::Vec3;
 
 /// Deterministic xorshift generator.
@@ -87,28 +89,7 @@ fn random_rays(rng: &mut Rng, bounds: Aabb, n: usize) -> Vec<Ray> {
 /// Camera rays of 4x2 pixel blocks looking through the layers (coherent packets).
 fn camera_packets(bounds: Aabb, w: u32, h: u32) -> Vec<RayPacket> {
     let c = bounds.centroid();
-    let cam = BenchCamera {
-        width: w,
-        height: h,
-        eye: (c - Vec3::new(0.1, 0.2, 2.5)).as_dvec3().to_array(),
-        target: c.as_dvec3().to_array(),
-        up: [0.0, 1.0, 0.0],
-        vfov_deg: 30.0,
-    };
-    let dirs = cam.directions();
-    let org = cam.origin();
-    let mut out = Vec::new();
-    for by in (0..h as usize).step_by(2) {
-        for bx in (0..w as usize).step_by(4) {
-            let mut rp = RayPacket::default();
-            for l in 0..PACKET_LANES {
-                let (x, y) = (bx + l % 4, by + l / 4);
-                rp.set(l, &Ray::new(org, dirs[y * w as usize + x]));
-            }
-            out.push(rp);
-        }
-    }
-    out
+    common::camera_packets(c - Vec3::new(0.1, 0.2, 2.5), c, 30.0, w, h)
 }
 
 /// Checks every query with `filter` against brute force on every kernel. Returns how many

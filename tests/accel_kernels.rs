@@ -9,7 +9,6 @@
 mod common;
 
 use feny::accel::{Aabb, Bvh, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
-use feny::throughput::BenchCamera;
 use glam::Vec3;
 
 /// Deterministic xorshift generator.
@@ -125,28 +124,7 @@ fn random_rays(rng: &mut Rng, bounds: Aabb, n: usize) -> Vec<Ray> {
 fn camera_packets(bounds: Aabb, w: u32, h: u32) -> Vec<RayPacket> {
     let c = bounds.centroid();
     let eye = c + Vec3::new(0.3, 0.4, 1.6) * bounds.extent().length();
-    let cam = BenchCamera {
-        width: w,
-        height: h,
-        eye: eye.as_dvec3().to_array(),
-        target: c.as_dvec3().to_array(),
-        up: [0.0, 1.0, 0.0],
-        vfov_deg: 40.0,
-    };
-    let dirs = cam.directions();
-    let org = cam.origin();
-    let mut out = Vec::new();
-    for by in (0..h as usize).step_by(2) {
-        for bx in (0..w as usize).step_by(4) {
-            let mut rp = RayPacket::default();
-            for l in 0..PACKET_LANES {
-                let (x, y) = (bx + l % 4, by + l / 4);
-                rp.set(l, &Ray::new(org, dirs[y * w as usize + x]));
-            }
-            out.push(rp);
-        }
-    }
-    out
+    common::camera_packets(eye, c, 40.0, w, h)
 }
 
 /// Compares every supported kernel with the baseline on one mesh. Returns the rays hit.

@@ -10,7 +10,7 @@ use common::{TempDir, feny};
 use feny::film::{Film, exr as aov};
 use feny::flat::FlatScene;
 use feny::scene::Mode;
-use feny::shade::{self, LightTerm};
+use feny::slots::{self, LightTerm};
 use glam::Vec3;
 
 fn flat_from(path: &Path, mode: Mode, width: u32, height: u32) -> FlatScene {
@@ -84,10 +84,10 @@ fn every_light_buffer_is_that_lights_whole_contribution_on_every_scene() {
             let full_scene = flat_from(&path, mode, 64, 48);
             let full = render(&full_scene);
             let lights = full.light_names.len();
-            let fixed = [shade::BACKGROUND, shade::EMISSION, shade::GLOBAL_AMBIENT];
+            let fixed = [slots::BACKGROUND, slots::EMISSION, slots::GLOBAL_AMBIENT];
             let terms = |l: usize| {
                 [LightTerm::Ambient, LightTerm::Diffuse, LightTerm::Specular]
-                    .map(|t| shade::light_slot(l, t))
+                    .map(|t| slots::light_slot(l, t))
             };
             // All lights off.
             let mut dark_scene = flat_from(&path, mode, 64, 48);

@@ -12,7 +12,7 @@
 mod common;
 
 use feny::film::Film;
-use feny::shade::{self, LightTerm};
+use feny::slots::{self, LightTerm};
 use glam::Vec3;
 
 fn render_src(src: &str) -> Film {
@@ -73,28 +73,28 @@ fn worked_example_terms_land_in_their_own_buffers() {
     let f_att = 1.0 / (1.0 + 0.1 * 5f32.sqrt() + 0.05 * 5.0);
     let n_dot_l = 2.0 / 5f32.sqrt();
     let slot = |s: usize| film.slot(s)[0];
-    assert_close(slot(shade::EMISSION), Vec3::ZERO, 0.0, "emission");
-    assert_close(slot(shade::BACKGROUND), Vec3::ZERO, 0.0, "background");
+    assert_close(slot(slots::EMISSION), Vec3::ZERO, 0.0, "emission");
+    assert_close(slot(slots::BACKGROUND), Vec3::ZERO, 0.0, "background");
     assert_close(
-        slot(shade::GLOBAL_AMBIENT),
+        slot(slots::GLOBAL_AMBIENT),
         Vec3::splat(0.02),
         1e-7,
         "global ambient",
     );
     assert_close(
-        slot(shade::light_slot(0, LightTerm::Ambient)),
+        slot(slots::light_slot(0, LightTerm::Ambient)),
         Vec3::splat(0.02 * f_att),
         1e-6,
         "light ambient (attenuated, as OpenGL)",
     );
     assert_close(
-        slot(shade::light_slot(0, LightTerm::Diffuse)),
+        slot(slots::light_slot(0, LightTerm::Diffuse)),
         f_att * n_dot_l * Vec3::new(0.8, 0.4, 0.2),
         1e-6,
         "diffuse",
     );
     assert_close(
-        slot(shade::light_slot(0, LightTerm::Specular)),
+        slot(slots::light_slot(0, LightTerm::Specular)),
         Vec3::splat(f_att * 0.5 * 0.4f32.powi(16)),
         1e-6,
         "Phong specular: (R·V)^16 with R·V = 0.4",
@@ -127,8 +127,8 @@ fn spot_at(target_x: f32, exponent: u32) -> Film {
 
 #[test]
 fn spotlight_cone_factor_at_the_worked_points() {
-    let diffuse = |f: &Film| f.slot(shade::light_slot(0, LightTerm::Diffuse))[0];
-    let ambient = |f: &Film| f.slot(shade::light_slot(0, LightTerm::Ambient))[0];
+    let diffuse = |f: &Film| f.slot(slots::light_slot(0, LightTerm::Diffuse))[0];
+    let ambient = |f: &Film| f.slot(slots::light_slot(0, LightTerm::Ambient))[0];
     let kd = Vec3::new(0.8, 0.4, 0.2);
     // δ = 0: s = 1, n·L = 1.
     let centre = spot_at(0.0, 8);
@@ -164,13 +164,13 @@ fn directional_light_has_no_attenuation_and_ignores_position() {
     let film = render_src(&worked_scene(light, "Phong", "(0, 0, 0)"));
     let n_dot_l = 1.0 / 2f32.sqrt();
     assert_close(
-        film.slot(shade::light_slot(0, LightTerm::Diffuse))[0],
+        film.slot(slots::light_slot(0, LightTerm::Diffuse))[0],
         n_dot_l * Vec3::new(0.8, 0.2, 0.05),
         1e-6,
         "directional diffuse",
     );
     assert_close(
-        film.slot(shade::light_slot(0, LightTerm::Ambient))[0],
+        film.slot(slots::light_slot(0, LightTerm::Ambient))[0],
         Vec3::splat(0.1),
         1e-7,
         "directional ambient, unattenuated",
@@ -185,15 +185,15 @@ fn light_behind_the_surface_gives_ambient_only() {
         "PointLight(position: (1, -2, 0), ambient: (0.1, 0.1, 0.1), attenuation: (1, 0, 0))";
     let film = render_src(&worked_scene(light, "Phong", "(0, 0, 0)"));
     assert_eq!(
-        film.slot(shade::light_slot(0, LightTerm::Diffuse))[0],
+        film.slot(slots::light_slot(0, LightTerm::Diffuse))[0],
         Vec3::ZERO
     );
     assert_eq!(
-        film.slot(shade::light_slot(0, LightTerm::Specular))[0],
+        film.slot(slots::light_slot(0, LightTerm::Specular))[0],
         Vec3::ZERO
     );
     assert_close(
-        film.slot(shade::light_slot(0, LightTerm::Ambient))[0],
+        film.slot(slots::light_slot(0, LightTerm::Ambient))[0],
         Vec3::splat(0.02),
         1e-7,
         "ambient",
@@ -207,7 +207,7 @@ fn attenuation_is_clamped_at_one() {
                  attenuation: (0.25, 0, 0))";
     let film = render_src(&worked_scene(light, "Phong", "(0, 0, 0)"));
     assert_close(
-        film.slot(shade::light_slot(0, LightTerm::Diffuse))[0],
+        film.slot(slots::light_slot(0, LightTerm::Diffuse))[0],
         Vec3::new(0.8, 0.4, 0.2),
         1e-6,
         "clamped attenuation",
@@ -227,9 +227,9 @@ fn emission_and_background_are_their_own_terms() {
     )"#;
     let film = render_src(src);
     // Left pixel sees the emitter, right pixel the background.
-    assert_eq!(film.slot(shade::EMISSION)[0], Vec3::new(0.3, 0.2, 0.1));
-    assert_eq!(film.slot(shade::BACKGROUND)[0], Vec3::ZERO);
-    assert_eq!(film.slot(shade::BACKGROUND)[1], Vec3::new(0.25, 0.5, 0.75));
+    assert_eq!(film.slot(slots::EMISSION)[0], Vec3::new(0.3, 0.2, 0.1));
+    assert_eq!(film.slot(slots::BACKGROUND)[0], Vec3::ZERO);
+    assert_eq!(film.slot(slots::BACKGROUND)[1], Vec3::new(0.25, 0.5, 0.75));
     assert_eq!(film.beauty()[1], Vec3::new(0.25, 0.5, 0.75));
     assert_eq!(film.object[0], 1, "the sphere is entity 1");
     assert_eq!(film.object[1], u32::MAX);

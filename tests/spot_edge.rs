@@ -5,7 +5,7 @@
 
 mod common;
 
-use feny::shade::{LightTerm, light_slot};
+use feny::slots::{LightTerm, light_slot};
 use glam::Vec3;
 
 /// A white floor lit only by a spotlight 4 above it, pointing straight down (no ambient, no

@@ -6,7 +6,8 @@ mod common;
 
 use feny::accel::Ray;
 use feny::flat::FlatScene;
-use feny::shade::{self, FirstHit, LightTerm, PathSplit, RayCounts};
+use feny::shade::{self, FirstHit, PathSplit, RayCounts};
+use feny::slots::{self, LightTerm};
 use glam::{DVec3, Vec3};
 
 fn flat_scene(source: &str) -> FlatScene {
@@ -23,7 +24,7 @@ struct Shaded {
 
 impl Shaded {
     fn light(&self, l: usize, t: LightTerm) -> Vec3 {
-        self.slots[shade::light_slot(l, t)]
+        self.slots[slots::light_slot(l, t)]
     }
     fn total(&self) -> Vec3 {
         self.slots.iter().copied().sum()
@@ -95,7 +96,7 @@ fn shadowed_floor_point_gets_exactly_its_ambient_terms() {
     assert_eq!(s.light(0, LightTerm::Diffuse), Vec3::ZERO);
     assert_eq!(s.light(0, LightTerm::Specular), Vec3::ZERO);
     assert_close(
-        s.slots[shade::GLOBAL_AMBIENT],
+        s.slots[slots::GLOBAL_AMBIENT],
         k_a * 0.1,
         1e-7,
         "global ambient",
@@ -353,7 +354,7 @@ fn mirror_pixel_is_reflectivity_times_the_directly_seen_colour() {
     let escaped = shade_ray(&scene, eye, Vec3::new(2.5, 2.0, -2.0) - eye);
     assert_eq!(escaped.first.object, 1);
     assert_close(
-        escaped.slots[shade::BACKGROUND],
+        escaped.slots[slots::BACKGROUND],
         k_r * Vec3::new(0.1, 0.2, 0.3),
         1e-7,
         "escaped reflection",
@@ -404,7 +405,7 @@ fn glass_slab_refracts_by_snells_law() {
     // Two interfaces, each weighted by k_t, then the target's emission.
     let expected = k_t * k_t * Vec3::new(0.3, 0.6, 0.9);
     assert_close(
-        s.slots[shade::EMISSION],
+        s.slots[slots::EMISSION],
         expected,
         1e-6,
         "refracted emission",
@@ -433,7 +434,7 @@ fn glass_sphere_passes_the_central_ray_straight_through() {
     )"#;
     let s = shade_ray(&flat_scene(source), Vec3::new(0.0, 0.0, 5.0), -Vec3::Z);
     assert_close(
-        s.slots[shade::EMISSION],
+        s.slots[slots::EMISSION],
         0.25 * Vec3::new(0.2, 0.4, 0.8),
         1e-6,
         "k_t² · emission",
@@ -460,22 +461,22 @@ fn total_internal_reflection_goes_into_the_reflection() {
     let s = shade_ray(&scene, Vec3::ZERO, steep);
     // Top face: k_e; the reflection (weight k_r + k_t) meets the bottom face: k_e again.
     assert_close(
-        s.slots[shade::EMISSION],
+        s.slots[slots::EMISSION],
         e + (k_r + k_t) * e,
         1e-6,
         "TIR emission",
     );
     assert_close(s.split.reflected, (k_r + k_t) * e, 1e-6, "TIR split");
     assert_eq!(s.split.refracted, Vec3::ZERO);
-    assert_eq!(s.slots[shade::BACKGROUND], Vec3::ZERO);
+    assert_eq!(s.slots[slots::BACKGROUND], Vec3::ZERO);
     assert_eq!(s.counts.secondary, 1);
 
     // 30° from the normal: refraction leaves the box (background), reflection weight k_r.
     let shallow = Vec3::new(30f32.to_radians().sin(), 30f32.to_radians().cos(), 0.0);
     let s = shade_ray(&scene, Vec3::ZERO, shallow);
-    assert_close(s.slots[shade::EMISSION], e + k_r * e, 1e-6, "emission");
+    assert_close(s.slots[slots::EMISSION], e + k_r * e, 1e-6, "emission");
     assert_close(
-        s.slots[shade::BACKGROUND],
+        s.slots[slots::BACKGROUND],
         k_t * 0.5,
         1e-6,
         "refracted background",
@@ -506,7 +507,7 @@ fn max_depth_limits_the_bounces_between_two_mirrors() {
         );
         let expected: f32 = (0..=depth).map(|k| 0.1 * 0.5f32.powi(k as i32)).sum();
         assert_close(
-            s.slots[shade::EMISSION],
+            s.slots[slots::EMISSION],
             Vec3::splat(expected),
             1e-6,
             &format!("max_depth {depth}"),

@@ -242,7 +242,7 @@ fn page_follows_saves_shows_errors_and_relights_exactly() {
     assert_eq!(
         rgb(&pass),
         film::encode_rgb8(
-            film.slot(feny::shade::light_slot(0, feny::shade::LightTerm::Diffuse)),
+            film.slot(feny::slots::light_slot(0, feny::slots::LightTerm::Diffuse)),
             encoding
         )
     );

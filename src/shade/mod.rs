@@ -16,10 +16,7 @@ use glam::Vec3;
 use crate::accel::{Ray, RayPacket};
 use crate::flat::{FlatScene, ObjectShape};
 use crate::scene::{Material, Mode};
-// The slot layout is `slots`'; re-exported while other modules still name it through `shade`.
-pub use crate::slots::{
-    BACKGROUND, EMISSION, FIXED_SLOTS, GLOBAL_AMBIENT, LightTerm, light_slot, slot_count,
-};
+use crate::slots::{BACKGROUND, EMISSION, GLOBAL_AMBIENT, LightTerm, light_slot};
 use crate::trace::{self, SceneHit};
 use lighting::SurfacePoint;
 
@@ -256,7 +253,7 @@ fn first_hit(scene: &FlatScene, ray: &Ray, hit: &SceneHit, surface: &Surface) ->
 }
 
 /// Shades one camera sample whose first hit (if any) is already known, adding its terms to
-/// `slots` (length [`slot_count`]) and returning its AOVs.
+/// `slots` (length [`slot_count`](crate::slots::slot_count)) and returning its AOVs.
 pub fn shade_sample(
     scene: &FlatScene,
     ray: &Ray,

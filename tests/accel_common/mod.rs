@@ -139,3 +139,37 @@ pub fn icosphere(sub: u32, radius: f32, center: Vec3) -> Vec<[Vec3; 3]> {
         .map(|t| t.map(|i| v[i] * radius + center))
         .collect()
 }
+
+/// The bench camera's rays (one per pixel centre of a `w`×`h` view from `eye` towards `target`)
+/// as 8-ray packets of 4×2 pixel blocks, row by row: coherent packets, like the renderer's.
+pub fn camera_packets(
+    eye: Vec3,
+    target: Vec3,
+    vfov_deg: f64,
+    w: u32,
+    h: u32,
+) -> Vec<feny::accel::RayPacket> {
+    use feny::accel::{PACKET_LANES, Ray, RayPacket};
+    let cam = feny::throughput::BenchCamera {
+        width: w,
+        height: h,
+        eye: eye.as_dvec3().to_array(),
+        target: target.as_dvec3().to_array(),
+        up: [0.0, 1.0, 0.0],
+        vfov_deg,
+    };
+    let dirs = cam.directions();
+    let org = cam.origin();
+    let mut out = Vec::new();
+    for by in (0..h as usize).step_by(2) {
+        for bx in (0..w as usize).step_by(4) {
+            let mut rp = RayPacket::default();
+            for l in 0..PACKET_LANES {
+                let (x, y) = (bx + l % 4, by + l / 4);
+                rp.set(l, &Ray::new(org, dirs[y * w as usize + x]));
+            }
+            out.push(rp);
+        }
+    }
+    out
+}
