@@ -6,24 +6,11 @@
 
 #[path = "accel_common/mod.rs"]
 mod common;
+mod rng;
 
 use feny::accel::{Aabb, Hit, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh, brute};
 use glam::Vec3;
-
-/// Deterministic xorshift generator.
-struct Rng(u64);
-
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn point(&mut self) -> Vec3 {
-        Vec3::new(self.f(), self.f(), self.f())
-    }
-}
+use rng::Rng;
 
 /// Six bumpy layers of quads (fan-triangulated) one behind the other, so that a rejected
 /// hit usually uncovers one further back, plus a soup of small triangles among them.
@@ -79,7 +66,7 @@ fn random_rays(rng: &mut Rng, bounds: Aabb, n: usize) -> Vec<Ray> {
             };
             let mut ray = Ray::new(origin, (target - origin).normalize_or(Vec3::Z));
             if i % 5 == 0 {
-                ray.t_max = 0.5 + rng.f();
+                ray.t_max = 0.5 + rng.next();
             }
             ray
         })
@@ -105,7 +92,7 @@ fn check_filter(name: &str, filter: fn(u32, f32, f32) -> bool) -> usize {
         for (l, r) in chunk.iter().enumerate() {
             rp.set(l, r);
         }
-        rp.active &= (rng.f() * 255.0) as u8 | 1;
+        rp.active &= (rng.next() * 255.0) as u8 | 1;
         packets.push(rp);
     }
 

@@ -5,31 +5,12 @@
 //! recursed until the stack overflowed: SIGABRT.)
 
 mod common;
+mod rng;
 
 use common::{TempDir, feny};
 use feny::accel::{Aabb, Bvh, Ray, TriangleBvh, brute};
 use glam::Vec3;
-
-/// A small deterministic generator (xorshift), so the test needs no seed handling.
-struct Rng(u64);
-
-impl Rng {
-    fn next_f32(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn unit(&mut self) -> Vec3 {
-        loop {
-            let v = Vec3::new(self.next_f32(), self.next_f32(), self.next_f32()) * 2.0 - 1.0;
-            let l = v.length();
-            if l > 0.1 && l <= 1.0 {
-                return v / l;
-            }
-        }
-    }
-}
+use rng::Rng;
 
 /// Runs `feny check` and `feny render` on `scene` (in a fresh folder with `files`) and
 /// asserts both exit with status 0 and the image is written.
@@ -108,11 +89,11 @@ fn binary_renders_an_obj_vertex_at_3_3e38() {
 fn huge_boxes(rng: &mut Rng, count: usize) -> Vec<Aabb> {
     (0..count)
         .map(|i| {
-            let c = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+            let c = rng.point() * 4.0 - 2.0;
             let r = match i % 4 {
                 0 => 1e19,
                 1 => 3.0e38,
-                _ => 0.05 + 0.1 * rng.next_f32(),
+                _ => 0.05 + 0.1 * rng.next(),
             };
             Aabb::new(c - Vec3::splat(r), c + Vec3::splat(r))
         })
@@ -171,7 +152,7 @@ fn triangle_bvh_over_huge_triangles_equals_brute_force() {
     let mut rng = Rng(0x2545_f491_4f6c_dd1d);
     let mut tris: Vec<[Vec3; 3]> = Vec::new();
     for i in 0..4000 {
-        let c = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 2.0 - 1.0;
+        let c = rng.point() * 2.0 - 1.0;
         let tri = match i % 8 {
             // long thin triangles along each axis, out to 3.3e38
             0 => [
@@ -203,7 +184,7 @@ fn triangle_bvh_over_huge_triangles_equals_brute_force() {
     assert!(stats.max_depth <= 40 + 14, "depth {}", stats.max_depth);
     let mut hits = 0;
     for _ in 0..2000 {
-        let o = Vec3::new(rng.next_f32(), rng.next_f32(), rng.next_f32()) * 4.0 - 2.0;
+        let o = rng.point() * 4.0 - 2.0;
         let ray = Ray::new(o, rng.unit());
         let expected = brute::intersect(&tris, &ray);
         hits += expected.is_some() as usize;

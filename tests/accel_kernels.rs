@@ -7,36 +7,11 @@
 
 #[path = "accel_common/mod.rs"]
 mod common;
+mod rng;
 
 use feny::accel::{Aabb, Bvh, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
 use glam::Vec3;
-
-/// Deterministic xorshift generator.
-struct Rng(u64);
-
-impl Rng {
-    fn f(&mut self) -> f32 {
-        self.0 ^= self.0 << 13;
-        self.0 ^= self.0 >> 7;
-        self.0 ^= self.0 << 17;
-        (self.0 >> 40) as f32 / (1u64 << 24) as f32
-    }
-    fn range(&mut self, lo: f32, hi: f32) -> f32 {
-        lo + (hi - lo) * self.f()
-    }
-    fn point(&mut self) -> Vec3 {
-        Vec3::new(self.f(), self.f(), self.f())
-    }
-    fn unit(&mut self) -> Vec3 {
-        loop {
-            let v = self.point() * 2.0 - 1.0;
-            let l = v.length();
-            if l > 0.1 && l <= 1.0 {
-                return v / l;
-            }
-        }
-    }
-}
+use rng::Rng;
 
 fn soup(rng: &mut Rng, n: usize) -> Vec<[Vec3; 3]> {
     (0..n)
@@ -140,7 +115,7 @@ fn compare(name: &str, tris: &[[Vec3; 3]], rng: &mut Rng) -> usize {
         for (l, r) in chunk.iter().enumerate() {
             rp.set(l, r);
         }
-        rp.active &= (rng.f() * 255.0) as u8 | 1;
+        rp.active &= (rng.next() * 255.0) as u8 | 1;
         packets.push(rp);
     }
     let mut hit_count = 0;
@@ -223,7 +198,7 @@ fn every_supported_kernel_equals_the_baseline_for_the_box_bvh() {
     let boxes: Vec<Aabb> = (0..2000)
         .map(|_| {
             let c = rng.point() * 10.0;
-            let r = Vec3::new(rng.f(), rng.f(), rng.f()) * 0.3 + 0.01;
+            let r = rng.point() * 0.3 + 0.01;
             Aabb::new(c - r, c + r)
         })
         .collect();

@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
-use super::isa::{Isa, Kernel, Sse2};
+use super::isa::{Isa, Kernel, Sse2, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::{Aabb, BvhStats, PACKET_LANES, Ray, RayPacket};
@@ -66,20 +66,7 @@ impl Bvh {
         }
     }
 
-    /// The kernels the queries run on ([`Kernel::detected`] after the build).
-    pub fn kernel(&self) -> Kernel {
-        self.kernel
-    }
-
-    /// Runs the queries on `kernel` (bit-identical results on every kernel). Returns
-    /// `false` and keeps the current one when this CPU cannot run `kernel`.
-    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
-        let ok = kernel.is_supported();
-        if ok {
-            self.kernel = kernel;
-        }
-        ok
-    }
+    kernel_accessors!();
 
     /// Updates the node boxes for moved items (same item count and order as the
     /// build; a `boxes` slice of another length leaves the tree unchanged).

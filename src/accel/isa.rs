@@ -84,6 +84,28 @@ impl Kernel {
     }
 }
 
+/// The `kernel` and `set_kernel` methods of a structure that has a `kernel: Kernel`
+/// field and dispatches its queries on it ([`super::TriangleBvh`], [`super::Bvh`]).
+macro_rules! kernel_accessors {
+    () => {
+        /// The kernels the queries run on ([`Kernel::detected`] after the build).
+        pub fn kernel(&self) -> Kernel {
+            self.kernel
+        }
+
+        /// Runs the queries on `kernel` (every kernel gives bit-identical results).
+        /// Returns `false` and keeps the current one when this CPU cannot run `kernel`.
+        pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
+            let ok = kernel.is_supported();
+            if ok {
+                self.kernel = kernel;
+            }
+            ok
+        }
+    };
+}
+pub(crate) use kernel_accessors;
+
 /// The hot 8-wide operations of the traversal loops.
 pub(crate) trait Isa {
     /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
@@ -199,7 +221,7 @@ mod avx2 {
     use wide::{f32x4, f32x8};
 
     use super::super::node::{FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH};
-    use super::super::triangle::{WoopRay8, uvw_f64};
+    use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
 
     /// Loads 8 floats (any alignment).
     #[inline(always)]
@@ -321,6 +343,69 @@ mod avx2 {
         }
     }
 
+    /// 8 AVX lanes for the generic triangle kernel. Its operations are only reached
+    /// from [`woop8`] below, which runs only where AVX2 is present.
+    #[derive(Clone, Copy)]
+    struct M256(__m256);
+
+    /// `std::ops` for [`M256`] from the AVX intrinsic `$f`.
+    macro_rules! m256_op {
+        ($tr:ident, $m:ident, $f:ident) => {
+            impl std::ops::$tr for M256 {
+                type Output = M256;
+                #[inline(always)]
+                fn $m(self, o: M256) -> M256 {
+                    // SAFETY: see the type's comment.
+                    M256(unsafe { $f(self.0, o.0) })
+                }
+            }
+        };
+    }
+    m256_op!(Add, add, _mm256_add_ps);
+    m256_op!(Sub, sub, _mm256_sub_ps);
+    m256_op!(Mul, mul, _mm256_mul_ps);
+    m256_op!(Div, div, _mm256_div_ps);
+    m256_op!(BitAnd, bitand, _mm256_and_ps);
+    m256_op!(BitOr, bitor, _mm256_or_ps);
+
+    // SAFETY (every `unsafe` block of this impl): see the type's comment.
+    impl Lanes for M256 {
+        type Array = [f32; 8];
+        type Mask = M256;
+        #[inline(always)]
+        fn zero() -> Self {
+            M256(unsafe { _mm256_setzero_ps() })
+        }
+        #[inline(always)]
+        fn to_lanes(self) -> [f32; 8] {
+            unsafe { store(self.0) }
+        }
+        #[inline(always)]
+        fn from_lanes(a: [f32; 8]) -> Self {
+            M256(unsafe { ld(&a) })
+        }
+        #[inline(always)]
+        fn eq(self, o: Self) -> Self {
+            M256(unsafe { _mm256_cmp_ps::<_CMP_EQ_OQ>(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn ge(self, o: Self) -> Self {
+            M256(unsafe { _mm256_cmp_ps::<_CMP_GE_OS>(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> Self {
+            M256(unsafe { _mm256_cmp_ps::<_CMP_LE_OS>(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn and_not(a: Self, b: Self) -> Self {
+            M256(unsafe { _mm256_andnot_ps(b.0, a.0) })
+        }
+        #[inline(always)]
+        fn bits(m: Self) -> u32 {
+            unsafe { _mm256_movemask_ps(m.0) as u32 }
+        }
+    }
+
     // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
     // single call where a closure of theirs (compiled without AVX) uses it
     #[target_feature(enable = "avx2,fma")]
@@ -331,68 +416,15 @@ mod avx2 {
         j: usize,
     ) -> (u32, f32x8, f32x8, f32x8, f32x8) {
         unsafe {
-            let s = |c: usize| _mm256_set1_ps(rel[c].as_array()[j]);
-            let (sx, sy, sz) = (
-                ld(r.sx.as_array()),
-                ld(r.sy.as_array()),
-                ld(r.sz.as_array()),
-            );
-            let (az, bz, cz) = (s(2), s(5), s(8));
-            let ax = _mm256_sub_ps(s(0), _mm256_mul_ps(sx, az));
-            let ay = _mm256_sub_ps(s(1), _mm256_mul_ps(sy, az));
-            let bx = _mm256_sub_ps(s(3), _mm256_mul_ps(sx, bz));
-            let by = _mm256_sub_ps(s(4), _mm256_mul_ps(sy, bz));
-            let cx = _mm256_sub_ps(s(6), _mm256_mul_ps(sx, cz));
-            let cy = _mm256_sub_ps(s(7), _mm256_mul_ps(sy, cz));
-            let mut u = _mm256_sub_ps(_mm256_mul_ps(cx, by), _mm256_mul_ps(cy, bx));
-            let mut v = _mm256_sub_ps(_mm256_mul_ps(ax, cy), _mm256_mul_ps(ay, cx));
-            let mut w = _mm256_sub_ps(_mm256_mul_ps(bx, ay), _mm256_mul_ps(by, ax));
-            let zero = _mm256_setzero_ps();
-            let eq0 = |x: __m256| _mm256_cmp_ps::<_CMP_EQ_OQ>(x, zero);
-            let any_zero = _mm256_movemask_ps(_mm256_or_ps(_mm256_or_ps(eq0(u), eq0(v)), eq0(w)));
-            if any_zero != 0 {
-                let (axa, aya, bxa, bya, cxa, cya) = (
-                    store(ax),
-                    store(ay),
-                    store(bx),
-                    store(by),
-                    store(cx),
-                    store(cy),
-                );
-                let (mut ua, mut va, mut wa) = (store(u), store(v), store(w));
-                let mut m = any_zero as u32;
-                while m != 0 {
-                    let l = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
-                }
-                u = ld(&ua);
-                v = ld(&va);
-                w = ld(&wa);
-            }
-            let ge0 = |x: __m256| _mm256_cmp_ps::<_CMP_GE_OS>(x, zero);
-            let le0 = |x: __m256| _mm256_cmp_ps::<_CMP_LE_OS>(x, zero);
-            let pos = _mm256_and_ps(_mm256_and_ps(ge0(u), ge0(v)), ge0(w));
-            let neg = _mm256_and_ps(_mm256_and_ps(le0(u), le0(v)), le0(w));
-            let det = _mm256_add_ps(_mm256_add_ps(u, v), w);
-            let ok = _mm256_movemask_ps(_mm256_andnot_ps(eq0(det), _mm256_or_ps(pos, neg))) as u32;
-            if ok == 0 {
-                let z = f32x8::ZERO;
-                return (0, z, z, z, z);
-            }
-            let tn = _mm256_add_ps(
-                _mm256_add_ps(
-                    _mm256_mul_ps(u, _mm256_mul_ps(sz, az)),
-                    _mm256_mul_ps(v, _mm256_mul_ps(sz, bz)),
-                ),
-                _mm256_mul_ps(w, _mm256_mul_ps(sz, cz)),
-            );
+            let rel = std::array::from_fn(|c| M256(_mm256_set1_ps(rel[c].as_array()[j])));
+            let s = |v: &f32x8| M256(ld(v.as_array()));
+            let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
             (
                 ok,
-                to_f32x8(_mm256_div_ps(tn, det)),
-                to_f32x8(v),
-                to_f32x8(w),
-                to_f32x8(det),
+                to_f32x8(t.0),
+                to_f32x8(v.0),
+                to_f32x8(w.0),
+                to_f32x8(det.0),
             )
         }
     }

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
-use super::isa::{Counting, Isa, Kernel, Sse2};
+use super::isa::{Counting, Isa, Kernel, Sse2, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
@@ -412,20 +412,7 @@ impl TriangleBvh {
         }
     }
 
-    /// The kernels the queries run on ([`Kernel::detected`] after the build).
-    pub fn kernel(&self) -> Kernel {
-        self.kernel
-    }
-
-    /// Runs the queries on `kernel` (every kernel gives bit-identical results). Returns
-    /// `false` and keeps the current one when this CPU cannot run `kernel`.
-    pub fn set_kernel(&mut self, kernel: Kernel) -> bool {
-        let ok = kernel.is_supported();
-        if ok {
-            self.kernel = kernel;
-        }
-        ok
-    }
+    kernel_accessors!();
 
     /// Bounds of the triangles in the tree.
     pub fn bounds(&self) -> Aabb {

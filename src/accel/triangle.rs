@@ -2,9 +2,12 @@
 //! Intersection", JCGT 2(1), 2013 (section 3, with the double-precision fallback of
 //! its figure 6 for `U`, `V` or `W` equal to zero).
 //!
-//! The scalar kernel and the 4-wide (`wide::f32x4`) kernel perform exactly the same
-//! IEEE f32 operations in the same order (no fused multiply-add), so they return
-//! bit-identical `t`, `u`, `v` for the same ray and triangle.
+//! One kernel, [`woop_lanes`], generic over the lane type ([`Lanes`]: scalar, `wide::f32x4`,
+//! `wide::f32x8`, AVX2), performs the same IEEE f32 operations in the same order (no fused
+//! multiply-add) for every lane count, so all paths return bit-identical `t`, `u`, `v` for
+//! the same ray and triangle.
+
+use std::ops::{Add, BitAnd, BitOr, Div, IndexMut, Mul, Sub};
 
 use glam::Vec3;
 use wide::{f32x4, f32x8};
@@ -62,6 +65,169 @@ pub(crate) fn uvw_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (
     )
 }
 
+/// SIMD lanes (or one scalar lane) that the watertight test runs on: `f32`, `wide::f32x4`,
+/// `wide::f32x8` and the AVX2 kernels' `__m256`. Every implementation does plain IEEE f32
+/// lane operations (no FMA), so all give the same bits per lane.
+pub(crate) trait Lanes:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// One value per lane.
+    type Array: Copy + IndexMut<usize, Output = f32>;
+    /// A per-lane truth value (`bool` for one lane, all-ones lanes for SIMD).
+    type Mask: Copy + BitAnd<Output = Self::Mask> + BitOr<Output = Self::Mask>;
+    fn zero() -> Self;
+    fn to_lanes(self) -> Self::Array;
+    fn from_lanes(a: Self::Array) -> Self;
+    fn eq(self, o: Self) -> Self::Mask;
+    fn ge(self, o: Self) -> Self::Mask;
+    fn le(self, o: Self) -> Self::Mask;
+    /// `a & !b`.
+    fn and_not(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// Bit `l` set = lane `l` true.
+    fn bits(m: Self::Mask) -> u32;
+}
+
+impl Lanes for f32 {
+    type Array = [f32; 1];
+    type Mask = bool;
+    #[inline(always)]
+    fn zero() -> Self {
+        0.0
+    }
+    #[inline(always)]
+    fn to_lanes(self) -> [f32; 1] {
+        [self]
+    }
+    #[inline(always)]
+    fn from_lanes(a: [f32; 1]) -> Self {
+        a[0]
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> bool {
+        self == o
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> bool {
+        self >= o
+    }
+    #[inline(always)]
+    fn le(self, o: Self) -> bool {
+        self <= o
+    }
+    #[inline(always)]
+    fn and_not(a: bool, b: bool) -> bool {
+        a & !b
+    }
+    #[inline(always)]
+    fn bits(m: bool) -> u32 {
+        m as u32
+    }
+}
+
+/// [`Lanes`] for a `wide` vector type.
+macro_rules! wide_lanes {
+    ($t:ty, $n:literal) => {
+        impl Lanes for $t {
+            type Array = [f32; $n];
+            type Mask = $t;
+            #[inline(always)]
+            fn zero() -> Self {
+                <$t>::ZERO
+            }
+            #[inline(always)]
+            fn to_lanes(self) -> [f32; $n] {
+                self.to_array()
+            }
+            #[inline(always)]
+            fn from_lanes(a: [f32; $n]) -> Self {
+                <$t>::from(a)
+            }
+            #[inline(always)]
+            fn eq(self, o: Self) -> Self {
+                self.simd_eq(o)
+            }
+            #[inline(always)]
+            fn ge(self, o: Self) -> Self {
+                self.simd_ge(o)
+            }
+            #[inline(always)]
+            fn le(self, o: Self) -> Self {
+                self.simd_le(o)
+            }
+            #[inline(always)]
+            fn and_not(a: Self, b: Self) -> Self {
+                a & !b
+            }
+            #[inline(always)]
+            fn bits(m: Self) -> u32 {
+                m.to_bitmask()
+            }
+        }
+    };
+}
+wide_lanes!(f32x4, 4);
+wide_lanes!(f32x8, 8);
+
+/// The watertight test, one ray/triangle pair per lane, on the triangle's vertices
+/// translated to the ray origin and permuted to the ray's axes
+/// (`rel = [ax, ay, az, bx, by, bz, cx, cy, cz]`) and the ray's shear constants.
+/// Returns the mask of lanes hit (sign test passed, `det != 0`), `t` per lane, and
+/// `v`, `w`, `det` for the barycentrics `(v / det, w / det)` of the hit that is kept. The single kernel behind [`woop1`],
+/// [`woop4`], [`woop8`] and the AVX2 8-lane test.
+#[inline(always)]
+pub(crate) fn woop_lanes<L: Lanes>(rel: &[L; 9], sx: L, sy: L, sz: L) -> (u32, L, L, L, L) {
+    // Shear the vertices so that the ray runs along +z
+    let (az, bz, cz) = (rel[2], rel[5], rel[8]);
+    let ax = rel[0] - sx * az;
+    let ay = rel[1] - sy * az;
+    let bx = rel[3] - sx * bz;
+    let by = rel[4] - sy * bz;
+    let cx = rel[6] - sx * cz;
+    let cy = rel[7] - sy * cz;
+
+    // Scaled barycentrics: the 2D edge functions
+    let mut u = cx * by - cy * bx;
+    let mut v = ax * cy - ay * cx;
+    let mut w = bx * ay - by * ax;
+
+    // Recompute edges that came out exactly zero in double precision (paper, fig. 6)
+    let zero = L::zero();
+    let any_zero = L::bits(u.eq(zero) | v.eq(zero) | w.eq(zero));
+    if any_zero != 0 {
+        let (axa, aya, bxa, bya, cxa, cya) = (
+            ax.to_lanes(),
+            ay.to_lanes(),
+            bx.to_lanes(),
+            by.to_lanes(),
+            cx.to_lanes(),
+            cy.to_lanes(),
+        );
+        let (mut ua, mut va, mut wa) = (u.to_lanes(), v.to_lanes(), w.to_lanes());
+        let mut m = any_zero;
+        while m != 0 {
+            let l = m.trailing_zeros() as usize;
+            m &= m - 1;
+            (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
+        }
+        u = L::from_lanes(ua);
+        v = L::from_lanes(va);
+        w = L::from_lanes(wa);
+    }
+
+    // Inside when all three edge functions share a sign, and not parallel
+    let pos = u.ge(zero) & v.ge(zero) & w.ge(zero);
+    let neg = u.le(zero) & v.le(zero) & w.le(zero);
+    let det = (u + v) + w;
+    let ok = L::bits(L::and_not(pos | neg, det.eq(zero)));
+    if ok == 0 {
+        return (0, zero, zero, zero, zero);
+    }
+
+    // Hit distance from the interpolated sheared z
+    let tn = (u * (sz * az) + v * (sz * bz)) + w * (sz * cz);
+    (ok, tn / det, v, w, det)
+}
+
 /// Result of the scalar kernel: `t`, and the barycentric weights of v1 and v2.
 #[inline(always)]
 pub(crate) fn woop1(
@@ -71,30 +237,21 @@ pub(crate) fn woop1(
     v2: [f32; 3],
 ) -> Option<(f32, f32, f32)> {
     let [kx, ky, kz] = r.k.map(usize::from);
-    let [sx, sy, sz] = r.s;
     let [ox, oy, oz] = r.org;
-    let az = v0[kz] - oz;
-    let bz = v1[kz] - oz;
-    let cz = v2[kz] - oz;
-    let ax = (v0[kx] - ox) - sx * az;
-    let ay = (v0[ky] - oy) - sy * az;
-    let bx = (v1[kx] - ox) - sx * bz;
-    let by = (v1[ky] - oy) - sy * bz;
-    let cx = (v2[kx] - ox) - sx * cz;
-    let cy = (v2[ky] - oy) - sy * cz;
-    let mut u = cx * by - cy * bx;
-    let mut v = ax * cy - ay * cx;
-    let mut w = bx * ay - by * ax;
-    if u == 0.0 || v == 0.0 || w == 0.0 {
-        (u, v, w) = uvw_f64(ax, ay, bx, by, cx, cy);
-    }
-    let inside = (u >= 0.0 && v >= 0.0 && w >= 0.0) || (u <= 0.0 && v <= 0.0 && w <= 0.0);
-    let det = (u + v) + w;
-    if !inside || det == 0.0 {
-        return None;
-    }
-    let tn = (u * (sz * az) + v * (sz * bz)) + w * (sz * cz);
-    Some((tn / det, v / det, w / det))
+    let rel = [
+        v0[kx] - ox,
+        v0[ky] - oy,
+        v0[kz] - oz,
+        v1[kx] - ox,
+        v1[ky] - oy,
+        v1[kz] - oz,
+        v2[kx] - ox,
+        v2[ky] - oy,
+        v2[kz] - oz,
+    ];
+    let [sx, sy, sz] = r.s;
+    let (ok, t, v, w, det) = woop_lanes::<f32>(&rel, sx, sy, sz);
+    (ok != 0).then(|| (t, v / det, w / det))
 }
 
 /// Four triangles in SoA: `v[3*i + axis]` holds coordinate `axis` of vertex `i` of the
@@ -126,61 +283,15 @@ impl TriBlock {
     }
 }
 
-/// 4-wide kernel (same operations as [`woop1`] lane by lane). Returns the mask of
-/// slots hit (sign test passed, `det != 0`), their `t` and the `(v, w, det)` needed
-/// for the barycentrics of the accepted one.
+/// 4-wide kernel: the ray against the 4 slots of a block, [`woop_lanes`] on `f32x4`.
+/// Returns the mask of slots hit, their `t` and the `(v, w, det)` needed for the
+/// barycentrics of the accepted one.
 #[inline(always)]
 pub(crate) fn woop4(r: &WoopRay, b: &TriBlock) -> (u32, f32x4, f32x4, f32x4, f32x4) {
-    let [kx, ky, kz] = r.k.map(usize::from);
-    let ox = f32x4::splat(r.org[0]);
-    let oy = f32x4::splat(r.org[1]);
-    let oz = f32x4::splat(r.org[2]);
-    let sx = f32x4::splat(r.s[0]);
-    let sy = f32x4::splat(r.s[1]);
-    let sz = f32x4::splat(r.s[2]);
-    let az = b.v[kz] - oz;
-    let bz = b.v[3 + kz] - oz;
-    let cz = b.v[6 + kz] - oz;
-    let ax = (b.v[kx] - ox) - sx * az;
-    let ay = (b.v[ky] - oy) - sy * az;
-    let bx = (b.v[3 + kx] - ox) - sx * bz;
-    let by = (b.v[3 + ky] - oy) - sy * bz;
-    let cx = (b.v[6 + kx] - ox) - sx * cz;
-    let cy = (b.v[6 + ky] - oy) - sy * cz;
-    let mut u = cx * by - cy * bx;
-    let mut v = ax * cy - ay * cx;
-    let mut w = bx * ay - by * ax;
-    let zero = f32x4::ZERO;
-    let any_zero = (u.simd_eq(zero) | v.simd_eq(zero) | w.simd_eq(zero)).to_bitmask();
-    if any_zero != 0 {
-        let (axa, aya, bxa, bya, cxa, cya) = (
-            ax.to_array(),
-            ay.to_array(),
-            bx.to_array(),
-            by.to_array(),
-            cx.to_array(),
-            cy.to_array(),
-        );
-        let (mut ua, mut va, mut wa) = (u.to_array(), v.to_array(), w.to_array());
-        let mut m = any_zero;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
-        }
-        u = f32x4::from(ua);
-        v = f32x4::from(va);
-        w = f32x4::from(wa);
-    }
-    let pos = u.simd_ge(zero) & v.simd_ge(zero) & w.simd_ge(zero);
-    let neg = u.simd_le(zero) & v.simd_le(zero) & w.simd_le(zero);
-    let det = (u + v) + w;
-    let ok = ((pos | neg) & !det.simd_eq(zero)).to_bitmask();
-    if ok == 0 {
-        return (0, zero, zero, zero, zero);
-    }
-    let tn = (u * (sz * az) + v * (sz * bz)) + w * (sz * cz);
-    (ok, tn / det, v, w, det)
+    let k = r.k.map(usize::from);
+    let rel = std::array::from_fn(|c| b.v[3 * (c / 3) + k[c % 3]] - f32x4::splat(r.org[c % 3]));
+    let [sx, sy, sz] = r.s.map(f32x4::splat);
+    woop_lanes(&rel, sx, sy, sz)
 }
 
 /// True for a triangle that can be hit: all coordinates finite and a non-zero
@@ -267,50 +378,9 @@ impl WoopRay8 {
 }
 
 /// 8-lane kernel: slot `j` of a block (given by [`WoopRay8::relative`]) against the 8
-/// rays, with exactly the operations of [`woop1`] per lane. Returns the hit mask and
-/// `t`, `v`, `w`, `det` per lane.
+/// rays, [`woop_lanes`] on `f32x8`. Returns the hit mask and `t`, `v`, `w`, `det` per lane.
 #[inline(always)]
 pub(crate) fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
-    let s = |c: usize| f32x8::splat(rel[c].as_array()[j]);
-    let (az, bz, cz) = (s(2), s(5), s(8));
-    let ax = s(0) - r.sx * az;
-    let ay = s(1) - r.sy * az;
-    let bx = s(3) - r.sx * bz;
-    let by = s(4) - r.sy * bz;
-    let cx = s(6) - r.sx * cz;
-    let cy = s(7) - r.sy * cz;
-    let mut u = cx * by - cy * bx;
-    let mut v = ax * cy - ay * cx;
-    let mut w = bx * ay - by * ax;
-    let zero = f32x8::ZERO;
-    let any_zero = (u.simd_eq(zero) | v.simd_eq(zero) | w.simd_eq(zero)).to_bitmask();
-    if any_zero != 0 {
-        let (axa, aya, bxa, bya, cxa, cya) = (
-            ax.to_array(),
-            ay.to_array(),
-            bx.to_array(),
-            by.to_array(),
-            cx.to_array(),
-            cy.to_array(),
-        );
-        let (mut ua, mut va, mut wa) = (u.to_array(), v.to_array(), w.to_array());
-        let mut m = any_zero;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
-        }
-        u = f32x8::from(ua);
-        v = f32x8::from(va);
-        w = f32x8::from(wa);
-    }
-    let pos = u.simd_ge(zero) & v.simd_ge(zero) & w.simd_ge(zero);
-    let neg = u.simd_le(zero) & v.simd_le(zero) & w.simd_le(zero);
-    let det = (u + v) + w;
-    let ok = ((pos | neg) & !det.simd_eq(zero)).to_bitmask();
-    if ok == 0 {
-        return (0, zero, zero, zero, zero);
-    }
-    let tn = (u * (r.sz * az) + v * (r.sz * bz)) + w * (r.sz * cz);
-    (ok, tn / det, v, w, det)
+    let rel = std::array::from_fn(|c| f32x8::splat(rel[c].as_array()[j]));
+    woop_lanes(&rel, r.sx, r.sy, r.sz)
 }

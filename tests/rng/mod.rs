@@ -35,4 +35,20 @@ impl Rng {
     pub fn pick(&mut self, n: u32) -> u32 {
         ((self.next() * n as f32) as u32).min(n - 1)
     }
+
+    /// A point in the unit cube [0, 1)³.
+    pub fn point(&mut self) -> Vec3 {
+        Vec3::new(self.next(), self.next(), self.next())
+    }
+
+    /// A unit vector, uniform over directions (rejection sampling in the unit ball).
+    pub fn unit(&mut self) -> Vec3 {
+        loop {
+            let v = self.point() * 2.0 - 1.0;
+            let l = v.length();
+            if l > 0.1 && l <= 1.0 {
+                return v / l;
+            }
+        }
+    }
 }
