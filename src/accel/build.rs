@@ -2,9 +2,11 @@
 //! Hierarchies", IRT 2007): centroids binned on all three axes, the split with the
 //! lowest surface-area cost kept, leaf cost counted in blocks of `block` primitives
 //! (Embree's `sahBlockSize`). Subtrees with many primitives are built in parallel
-//! (`rayon::join`), and binning of large nodes runs on `rayon` chunks. The binary tree
-//! is then collapsed into `WIDTH`-wide nodes by repeatedly opening the child of largest
-//! area.
+//! (`rayon`), and binning of large nodes runs on `rayon` chunks. Each `WIDTH`-wide node
+//! takes the two children of its binary split and repeatedly opens the child of largest
+//! area; the binary tree is never stored. Large subtrees are built by separate tasks into
+//! their own node vectors, assembled in depth-first order at the end, so the tree does not
+//! depend on the thread count.
 
 use rayon::prelude::*;
 use wide::f32x4;
@@ -62,27 +64,6 @@ pub(crate) struct Params {
     pub block: usize,
     pub trav_cost: f32,
     pub isect_cost: f32,
-}
-
-/// Binary node: interior when `count == 0` (`a`, `b` = children), else a leaf over
-/// primitives `a .. a + count` of the reordered arrays.
-#[derive(Clone, Copy, Debug)]
-pub(crate) struct BinNode {
-    pub lo: f32x4,
-    pub hi: f32x4,
-    pub a: u32,
-    pub b: u32,
-    pub count: u32,
-}
-
-impl BinNode {
-    pub fn aabb(&self) -> Aabb {
-        let (l, h) = (self.lo.to_array(), self.hi.to_array());
-        Aabb::new(
-            glam::Vec3::new(l[0], l[1], l[2]),
-            glam::Vec3::new(h[0], h[1], h[2]),
-        )
-    }
 }
 
 /// Half the surface area, in f64: boxes the scene validator accepts (coordinates up
@@ -461,163 +442,70 @@ fn split(
     }
 }
 
-fn leaf(inf: &Info, offset: usize, n: usize) -> BinNode {
-    BinNode {
-        lo: inf.lo,
-        hi: inf.hi,
-        a: offset as u32,
-        b: 0,
-        count: n as u32,
-    }
-}
-
-#[allow(clippy::too_many_arguments)]
-fn rec_seq(
-    prims: &mut [PrimRef],
-    ids: &mut [u32],
-    offset: usize,
+/// A binary node of the SAH tree whose split is decided: primitives `start .. start + n`
+/// of the slice being built, their bounds, binary depth and split.
+struct Cand {
+    start: usize,
+    n: usize,
     depth: u32,
-    inf: &Info,
-    p: &Params,
-    out: &mut Vec<BinNode>,
-    bins: &mut Bins,
-) -> u32 {
-    let idx = out.len();
-    match split(prims, ids, inf, depth, p, bins) {
-        Split::Leaf => out.push(leaf(inf, offset, prims.len())),
-        Split::Inner(mid, li, ri) => {
-            out.push(leaf(inf, 0, 0));
-            let (pl, pr) = prims.split_at_mut(mid);
-            let (il, ir) = ids.split_at_mut(mid);
-            let l = rec_seq(pl, il, offset, depth + 1, &li, p, out, bins);
-            let r = rec_seq(pr, ir, offset + mid, depth + 1, &ri, p, out, bins);
-            out[idx].a = l;
-            out[idx].b = r;
+    inf: Info,
+    split: Split,
+}
+
+impl Cand {
+    /// Splits primitives `start .. start + n` of `prims` / `ids` (reordering them).
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        prims: &mut [PrimRef],
+        ids: &mut [u32],
+        start: usize,
+        n: usize,
+        depth: u32,
+        inf: Info,
+        p: &Params,
+        bins: &mut Bins,
+    ) -> Cand {
+        let r = start..start + n;
+        let split = split(&mut prims[r.clone()], &mut ids[r], &inf, depth, p, bins);
+        Cand {
+            start,
+            n,
+            depth,
+            inf,
+            split,
         }
     }
-    idx as u32
-}
 
-/// The top of the tree built in parallel; its leaves are sequentially built subtrees.
-enum Top {
-    Inner(Info, Box<Top>, Box<Top>),
-    Local(Vec<BinNode>),
-}
-
-fn rec_par(
-    prims: &mut [PrimRef],
-    ids: &mut [u32],
-    offset: usize,
-    depth: u32,
-    inf: &Info,
-    p: &Params,
-) -> Top {
-    let mut bins = Bins::new();
-    if prims.len() < PAR_SUBTREE {
-        let mut v = Vec::with_capacity(2 * prims.len() / p.max_leaf.max(1) + 2);
-        rec_seq(prims, ids, offset, depth, inf, p, &mut v, &mut bins);
-        return Top::Local(v);
+    fn is_leaf(&self) -> bool {
+        matches!(self.split, Split::Leaf)
     }
-    match split(prims, ids, inf, depth, p, &mut bins) {
-        Split::Leaf => Top::Local(vec![leaf(inf, offset, prims.len())]),
-        Split::Inner(mid, li, ri) => {
-            drop(bins);
-            let (pl, pr) = prims.split_at_mut(mid);
-            let (il, ir) = ids.split_at_mut(mid);
-            let (l, r) = rayon::join(
-                || rec_par(pl, il, offset, depth + 1, &li, p),
-                || rec_par(pr, ir, offset + mid, depth + 1, &ri, p),
-            );
-            Top::Inner(*inf, Box::new(l), Box::new(r))
-        }
+
+    fn aabb(&self) -> Aabb {
+        let (l, h) = (self.inf.lo.to_array(), self.inf.hi.to_array());
+        Aabb::new(
+            glam::Vec3::new(l[0], l[1], l[2]),
+            glam::Vec3::new(h[0], h[1], h[2]),
+        )
     }
 }
 
-fn flatten(t: Top, out: &mut Vec<BinNode>) -> u32 {
-    match t {
-        Top::Local(v) => {
-            let base = out.len() as u32;
-            out.extend(v.into_iter().map(|mut n| {
-                if n.count == 0 {
-                    n.a += base;
-                    n.b += base;
-                }
-                n
-            }));
-            base
-        }
-        Top::Inner(inf, l, r) => {
-            let idx = out.len();
-            out.push(leaf(&inf, 0, 0));
-            let a = flatten(*l, out);
-            let b = flatten(*r, out);
-            out[idx].a = a;
-            out[idx].b = b;
-            idx as u32
-        }
-    }
-}
-
-/// Builds the binary tree over `prims` (reordered together with `ids`). Node 0 is the
-/// root; empty input gives an empty vector.
-pub(crate) fn build_binary(prims: &mut [PrimRef], ids: &mut [u32], p: &Params) -> Vec<BinNode> {
-    if prims.is_empty() {
-        return Vec::new();
-    }
-    let inf = info(prims);
-    let top = rec_par(prims, ids, 0, 0, &inf, p);
-    let mut out = Vec::with_capacity(2 * prims.len() / p.max_leaf.max(1) + 2);
-    flatten(top, &mut out);
-    out
-}
-
-/// Collapses the binary tree into `WIDTH`-wide nodes in depth-first order; `emit(start,
-/// count)` is called for every leaf in that same order and returns its child
-/// reference. Returns the nodes and the root reference (`EMPTY` for an empty tree,
-/// a leaf reference for a single-leaf tree, otherwise 0).
-pub(crate) fn collapse<F: FnMut(u32, u32) -> u32>(
-    bin: &[BinNode],
-    mut emit: F,
-) -> (Vec<Node>, u32) {
-    let mut nodes = Vec::with_capacity(bin.len() / 3 + 1);
-    if bin.is_empty() {
-        return (nodes, EMPTY);
-    }
-    if bin[0].count > 0 {
-        // a single leaf: wrap it in a node so that every leaf is reached by a box test
-        let mut n = Node::empty();
-        n.set_box(0, &bin[0].aabb());
-        n.child[0] = emit(bin[0].a, bin[0].count);
-        n.leaf_mask = 1;
-        nodes.push(n);
-        return (nodes, 0);
-    }
-    let root = collapse_rec(bin, 0, &mut nodes, &mut emit);
-    (nodes, root)
-}
-
-fn collapse_rec<F: FnMut(u32, u32) -> u32>(
-    bin: &[BinNode],
-    i: u32,
-    nodes: &mut Vec<Node>,
-    emit: &mut F,
-) -> u32 {
-    let b = &bin[i as usize];
-    if b.count > 0 {
-        return emit(b.a, b.count);
-    }
-    let mut ch = [0u32; WIDTH];
-    ch[0] = b.a;
-    ch[1] = b.b;
-    let mut n = 2;
-    while n < WIDTH {
-        // open the interior child with the largest surface area
+/// The children of a wide node: from the binary split of `root`, the interior child of
+/// largest surface area is replaced by its two children until there are `WIDTH` (or only
+/// leaves), keeping the children in tree order. `split_pair` decides the splits of two
+/// new children (on disjoint ranges, so it may run them in parallel).
+fn wide_children(
+    root: Cand,
+    mut split_pair: impl FnMut(&Cand, usize, Info, Info) -> (Cand, Cand),
+) -> Vec<Cand> {
+    let mut ch: Vec<Cand> = Vec::with_capacity(WIDTH);
+    ch.push(root);
+    while ch.len() < WIDTH {
+        // Find the interior child with the largest surface area
         let mut best = None;
         let mut best_area = -1.0;
-        for (k, &c) in ch[..n].iter().enumerate() {
-            let cb = &bin[c as usize];
-            if cb.count == 0 {
-                let a = area(cb.lo, cb.hi);
+        for (k, c) in ch.iter().enumerate() {
+            if !c.is_leaf() {
+                let a = area(c.inf.lo, c.inf.hi);
                 if a > best_area {
                     best_area = a;
                     best = Some(k);
@@ -625,22 +513,27 @@ fn collapse_rec<F: FnMut(u32, u32) -> u32>(
             }
         }
         let Some(k) = best else { break };
-        // replace it by its two children in place, keeping the slots in tree order
-        let cb = bin[ch[k] as usize];
-        ch.copy_within(k + 1..n, k + 2);
-        ch[k] = cb.a;
-        ch[k + 1] = cb.b;
-        n += 1;
+        // Replace it by its two children, in place
+        let Split::Inner(mid, li, ri) = ch[k].split else {
+            unreachable!("only interior children are opened")
+        };
+        let (l, r) = split_pair(&ch[k], mid, li, ri);
+        ch[k] = l;
+        ch.insert(k + 1, r);
     }
-    let idx = nodes.len();
+    ch
+}
+
+/// A wide node over `ch` (boxes, axis; child references left `EMPTY`).
+fn wide_node(ch: &[Cand]) -> Node {
     let mut node = Node::empty();
     // the axis along which the children's centres spread most: slots are roughly
     // sorted along it (tree order), which the any-hit traversal uses
-    let (mut clo, mut chi) = (f32x4::splat(f32::INFINITY), f32x4::splat(f32::NEG_INFINITY));
-    for &c in &ch[..n] {
-        let cb = &bin[c as usize];
-        clo = clo.fast_min(cb.lo + cb.hi);
-        chi = chi.fast_max(cb.lo + cb.hi);
+    let (mut clo, mut chi) = (INF4, NINF4);
+    for (k, c) in ch.iter().enumerate() {
+        clo = clo.fast_min(c.inf.lo + c.inf.hi);
+        chi = chi.fast_max(c.inf.lo + c.inf.hi);
+        node.set_box(k, &c.aabb());
     }
     let ext = (chi - clo).to_array();
     node.axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
@@ -650,17 +543,192 @@ fn collapse_rec<F: FnMut(u32, u32) -> u32>(
     } else {
         2
     };
-    nodes.push(node);
-    for k in 0..n {
-        let r = collapse_rec(bin, ch[k], nodes, emit);
-        let node = &mut nodes[idx];
-        node.set_box(k, &bin[ch[k] as usize].aabb());
-        node.child[k] = r;
-        if r & LEAF_BIT != 0 {
-            node.leaf_mask |= 1 << k;
-        }
+    node
+}
+
+/// Sets child `k` of `node` to the reference `r`.
+fn set_child(node: &mut Node, k: usize, r: u32) {
+    node.child[k] = r;
+    if r & LEAF_BIT != 0 {
+        node.leaf_mask |= 1 << k;
+    }
+}
+
+/// Part of the wide tree built by one task: nodes in depth-first pre-order and leaves
+/// (global primitive ranges) in the same order; child references are local to the piece
+/// (`LEAF_BIT | leaf index`, or a node index).
+#[derive(Default)]
+struct Piece {
+    nodes: Vec<Node>,
+    leaves: Vec<(u32, u32)>,
+}
+
+/// Builds the subtree of `c` (primitives of `prims`, which starts at global index
+/// `offset`) into `piece`, on this thread. Returns its local reference.
+fn build_seq(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    offset: usize,
+    c: Cand,
+    p: &Params,
+    bins: &mut Bins,
+    piece: &mut Piece,
+) -> u32 {
+    if c.is_leaf() {
+        piece.leaves.push(((offset + c.start) as u32, c.n as u32));
+        return LEAF_BIT | (piece.leaves.len() - 1) as u32;
+    }
+    // Choose the children, then build them in tree order
+    let ch = wide_children(c, |c, mid, li, ri| {
+        let d = c.depth + 1;
+        let l = Cand::new(prims, ids, c.start, mid, d, li, p, bins);
+        let r = Cand::new(prims, ids, c.start + mid, c.n - mid, d, ri, p, bins);
+        (l, r)
+    });
+    let idx = piece.nodes.len();
+    piece.nodes.push(wide_node(&ch));
+    for (k, c) in ch.into_iter().enumerate() {
+        let r = build_seq(prims, ids, offset, c, p, bins, piece);
+        set_child(&mut piece.nodes[idx], k, r);
     }
     idx as u32
+}
+
+/// The top of the wide tree, built in parallel: nodes whose children were built by
+/// separate tasks, down to pieces built on one thread.
+enum Top {
+    Node(Node, Vec<Top>),
+    Piece(Piece, u32),
+}
+
+/// Builds the subtree of `c` (all of `prims`, which starts at global index `offset`),
+/// its children in parallel while they are large.
+fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: &Params) -> Top {
+    if c.n < PAR_SUBTREE || c.is_leaf() {
+        let mut piece = Piece::default();
+        let r = build_seq(prims, ids, offset, c, p, &mut Bins::new(), &mut piece);
+        return Top::Piece(piece, r);
+    }
+    // Choose the children, splitting each opened pair on two threads
+    let ch = wide_children(c, |c, mid, li, ri| {
+        let d = c.depth + 1;
+        let (pl, pr) = prims[c.start..c.start + c.n].split_at_mut(mid);
+        let (il, ir) = ids[c.start..c.start + c.n].split_at_mut(mid);
+        let (l, mut r) = rayon::join(
+            || Cand::new(pl, il, 0, mid, d, li, p, &mut Bins::new()),
+            || Cand::new(pr, ir, 0, c.n - mid, d, ri, p, &mut Bins::new()),
+        );
+        let l = Cand { start: c.start, ..l };
+        r.start = c.start + mid;
+        (l, r)
+    });
+    let node = wide_node(&ch);
+    // Hand each child its own (disjoint, consecutive) range and build them in parallel
+    let mut jobs = Vec::with_capacity(ch.len());
+    let (mut prims, mut ids) = (prims, ids);
+    let mut at = 0;
+    for c in ch {
+        let (pc, prest) = std::mem::take(&mut prims).split_at_mut(c.n);
+        let (ic, irest) = std::mem::take(&mut ids).split_at_mut(c.n);
+        (prims, ids) = (prest, irest);
+        let start = offset + at;
+        at += c.n;
+        jobs.push((pc, ic, start, Cand { start: 0, ..c }));
+    }
+    let kids = jobs
+        .into_par_iter()
+        .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, p))
+        .collect();
+    Top::Node(node, kids)
+}
+
+/// Appends the tree `t` to `nodes` / `leaves` in depth-first pre-order; returns its
+/// reference (leaf references are `LEAF_BIT | index into leaves`).
+fn assemble(t: Top, nodes: &mut Vec<Node>, leaves: &mut Vec<(u32, u32)>) -> u32 {
+    match t {
+        Top::Piece(piece, root) => {
+            let (nb, lb) = (nodes.len() as u32, leaves.len() as u32);
+            let reloc = |r: u32| {
+                if r == EMPTY {
+                    EMPTY
+                } else if r & LEAF_BIT != 0 {
+                    r + lb
+                } else {
+                    r + nb
+                }
+            };
+            nodes.extend(piece.nodes.into_iter().map(|mut n| {
+                n.child = n.child.map(reloc);
+                n
+            }));
+            leaves.extend(piece.leaves);
+            reloc(root)
+        }
+        Top::Node(node, kids) => {
+            let idx = nodes.len();
+            nodes.push(node);
+            for (k, kid) in kids.into_iter().enumerate() {
+                let r = assemble(kid, nodes, leaves);
+                set_child(&mut nodes[idx], k, r);
+            }
+            idx as u32
+        }
+    }
+}
+
+/// Builds the `WIDTH`-wide BVH over `prims` (reordered together with `ids`): binned SAH
+/// splits, each wide node taking the children of its binary split and opening the child of
+/// largest area until it has `WIDTH` (the binary tree itself is never stored). Nodes are in
+/// depth-first pre-order, the same for every thread count. `emit(start, leaf_ids)` is
+/// called for every leaf in that order (ascending `start`) with the leaf's primitive ids
+/// (`ids[start ..]`) and returns its child reference.
+/// Returns the nodes and the root (`EMPTY` for no primitives; otherwise node 0, a single
+/// leaf wrapped in a node so that every leaf is reached by a box test).
+pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    p: &Params,
+    mut emit: F,
+) -> (Vec<Node>, u32) {
+    if prims.is_empty() {
+        return (Vec::new(), EMPTY);
+    }
+    // Build the tree with leaf references local to the leaf list
+    let inf = info(prims);
+    let n = prims.len();
+    let root = Cand::new(prims, ids, 0, n, 0, inf, p, &mut Bins::new());
+    let (mut nodes, mut leaves) = (Vec::new(), Vec::new());
+    if root.is_leaf() {
+        let mut node = wide_node(std::slice::from_ref(&root));
+        set_child(&mut node, 0, LEAF_BIT);
+        nodes.push(node);
+        leaves.push((0, n as u32));
+    } else {
+        let top = build_par(prims, ids, 0, root, p);
+        nodes.reserve(top_size_hint(&top));
+        assemble(top, &mut nodes, &mut leaves);
+    }
+    // Replace the leaf indices by the caller's references
+    let refs: Vec<u32> = leaves
+        .iter()
+        .map(|&(s, c)| emit(s, &ids[s as usize..(s + c) as usize]))
+        .collect();
+    nodes.par_iter_mut().with_min_len(1024).for_each(|node| {
+        for c in node.child.iter_mut() {
+            if *c != EMPTY && *c & LEAF_BIT != 0 {
+                *c = refs[(*c & !LEAF_BIT) as usize];
+            }
+        }
+    });
+    (nodes, 0)
+}
+
+/// Nodes in a built top.
+fn top_size_hint(t: &Top) -> usize {
+    match t {
+        Top::Piece(piece, _) => piece.nodes.len(),
+        Top::Node(_, kids) => 1 + kids.iter().map(top_size_hint).sum::<usize>(),
+    }
 }
 
 /// Depth, SAH cost and leaf count of a collapsed tree. `leaf_cost(ref)` gives the

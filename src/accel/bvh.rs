@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
+use super::build::{Params, PrimRef, build_wide, tree_stats};
 use super::isa::{Isa, Kernel, Sse2, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
@@ -40,8 +40,9 @@ impl Bvh {
             trav_cost: 1.0,
             isect_cost: 1.0,
         };
-        let bin = build_binary(&mut prims, &mut ids, &params);
-        let (nodes, root) = collapse(&bin, |start, _| LEAF_BIT | ids[start as usize]);
+        let (nodes, root) = build_wide(&mut prims, &mut ids, &params, |_, leaf_ids| {
+            LEAF_BIT | leaf_ids[0]
+        });
         let (max_depth, sah_cost, leaves) = tree_stats(&nodes, root, |_| 1.0);
         let bytes = nodes.len() * std::mem::size_of::<Node>();
         let stats = BvhStats {
@@ -90,6 +91,14 @@ impl Bvh {
                 self.nodes[i].set_box(k, &b);
             }
         }
+    }
+
+    /// Whether `other` holds bit for bit the same tree (for determinism checks; the build
+    /// statistics are not compared).
+    pub fn same_tree(&self, other: &Bvh) -> bool {
+        self.root == other.root
+            && self.nodes.len() == other.nodes.len()
+            && self.nodes.iter().zip(&other.nodes).all(|(a, b)| a.same_bits(b))
     }
 
     /// Number of items given to the build.

@@ -6,7 +6,8 @@
 //!   hierarchies"), all three axes binned (32/16/8 bins by node size), leaf cost
 //!   counted in blocks of 4 triangles (as Embree's `sahBlockSize = 4`), parallel with
 //!   `rayon::join` and parallel binning of large nodes;
-//! * the binary tree is collapsed to an 8-wide BVH (`node::WIDTH`; 4 also works and
+//! * each wide node takes its binary split's children and opens the largest until it
+//!   has 8 (the binary tree is never stored), giving an 8-wide BVH (`node::WIDTH`; 4 also works and
 //!   was measured) whose node is 256 B: the six child slab planes in SoA, as two
 //!   `wide::f32x4` per plane, plus eight child references;
 //! * leaves hold up to 4 triangles, stored pre-gathered in SoA (raw vertices, so no

@@ -83,6 +83,15 @@ impl Node {
         )
     }
 
+    /// Whether both nodes hold the same bits (boxes, references, axis, leaf mask).
+    pub fn same_bits(&self, o: &Node) -> bool {
+        let bits = |n: &Node| n.planes.map(|p| p.map(|h| h.to_array().map(f32::to_bits)));
+        bits(self) == bits(o)
+            && self.child == o.child
+            && self.axis == o.axis
+            && self.leaf_mask == o.leaf_mask
+    }
+
     /// Union of the child boxes.
     pub fn bounds(&self) -> Aabb {
         let mut b = Aabb::empty();

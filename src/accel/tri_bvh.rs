@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
-use super::build::{Params, PrimRef, build_binary, collapse, tree_stats};
+use super::build::{Params, PrimRef, build_wide, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Sse2, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
@@ -345,11 +345,11 @@ impl TriangleBvh {
             trav_cost: 1.0,
             isect_cost: 1.0,
         };
-        let bin = build_binary(&mut prims, &mut ids, &params);
-        // collapse first, recording each block's primitive range; the blocks (random
-        // reads of the input triangles) are then filled in parallel
+        // build, recording each block's primitive range; the blocks (random reads of the
+        // input triangles) are then filled in parallel
         let mut ranges: Vec<(u32, u32)> = Vec::with_capacity(prims.len() / 3 + 1);
-        let (nodes, root) = collapse(&bin, |start, count| {
+        let (nodes, root) = build_wide(&mut prims, &mut ids, &params, |start, leaf_ids| {
+            let count = leaf_ids.len() as u32;
             let first = ranges.len() as u32;
             let mut s = start;
             while s < start + count {
@@ -413,6 +413,17 @@ impl TriangleBvh {
     }
 
     kernel_accessors!();
+
+    /// Whether `other` holds bit for bit the same tree: root, nodes and leaf blocks (for
+    /// determinism checks; the build statistics are not compared).
+    pub fn same_tree(&self, other: &TriangleBvh) -> bool {
+        let block_bits = |b: &TriBlock| (b.v.map(|v| v.to_array().map(f32::to_bits)), b.prim);
+        self.root == other.root
+            && self.nodes.len() == other.nodes.len()
+            && self.blocks.len() == other.blocks.len()
+            && self.nodes.iter().zip(&other.nodes).all(|(a, b)| a.same_bits(b))
+            && (self.blocks.iter().zip(&other.blocks)).all(|(a, b)| block_bits(a) == block_bits(b))
+    }
 
     /// Bounds of the triangles in the tree.
     pub fn bounds(&self) -> Aabb {
