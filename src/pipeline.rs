@@ -282,7 +282,10 @@ pub fn render_frames(
         request.aov.is_some(),
         Some(settings.encoding),
     );
-    let lights = scene.world.query::<&scene::Light>().iter().count();
+    let lights = scene::light_counts(&scene.world)
+        .iter()
+        .map(|(_, n)| n)
+        .sum();
     check_film_memory(&spec, 2, &settings, lights, request)?;
     let options = SequenceOptions {
         film: spec,
@@ -523,14 +526,11 @@ pub fn scene_summary(path: &Path, scene: &Scene) -> String {
     use std::fmt::Write as _;
     // Count shapes and lights by kind
     let world = &scene.world;
-    let mut shapes = BTreeMap::<&str, usize>::new();
-    for s in world.query::<&scene::Shape>().iter() {
-        *shapes.entry(s.kind()).or_default() += 1;
-    }
-    let mut lights = BTreeMap::<&str, usize>::new();
-    for l in world.query::<&scene::Light>().iter() {
-        *lights.entry(l.kind()).or_default() += 1;
-    }
+    let by_kind = |counts: &[(&'static str, usize)]| -> BTreeMap<&'static str, usize> {
+        counts.iter().copied().filter(|&(_, n)| n > 0).collect()
+    };
+    let shapes = by_kind(&scene::shape_counts(world));
+    let lights = by_kind(&scene::light_counts(world));
     let list = |m: &BTreeMap<&str, usize>| {
         if m.is_empty() {
             "none".to_string()

@@ -6,8 +6,29 @@ mod common;
 use std::path::Path;
 
 use common::{TempDir, feny, load_file, load_text, location, repo};
-use feny::scene::{Camera, EntityIndex, Light, MaterialId, Name, Scene, Shape, Transform};
+use feny::scene::{
+    Camera, Cuboid, DirectionalLight, EntityIndex, Mesh, Name, Plane, PointLight, Scene, Sphere,
+    SpotLight, Transform, Triangle,
+};
 use glam::Vec3;
+
+/// An entity's shape component, whichever kind it is.
+#[derive(Debug, Clone, PartialEq)]
+enum Shape {
+    Sphere(Sphere),
+    Plane(Plane),
+    Cuboid(Cuboid),
+    Triangle(Triangle),
+    Mesh(Mesh),
+}
+
+/// An entity's light component, whichever kind it is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Light {
+    Point(PointLight),
+    Directional(DirectionalLight),
+    Spot(SpotLight),
+}
 
 /// Each entity in file order: (name, shape, transform, material, light).
 type Row = (
@@ -19,32 +40,36 @@ type Row = (
 );
 
 fn rows(scene: &Scene) -> Vec<Row> {
-    let mut out: Vec<(u32, Row)> = scene
-        .world
-        .query::<(
-            &EntityIndex,
-            Option<&Name>,
-            Option<&Shape>,
-            Option<&Transform>,
-            Option<&MaterialId>,
-            Option<&Light>,
-            Option<&Camera>,
-        )>()
-        .iter()
-        .filter(|(.., camera)| camera.is_none())
-        .map(|(index, name, shape, transform, material, light, _)| {
-            (
-                index.0,
-                (
-                    name.map(|n| n.0.clone()),
-                    shape.cloned(),
-                    transform.copied(),
-                    material.map(|m| scene.materials[m.0 as usize]),
-                    light.copied(),
-                ),
-            )
-        })
-        .collect();
+    let mut out: Vec<(u32, Row)> = Vec::new();
+    for entity in scene.world.iter() {
+        let (Some(index), false) = (entity.get::<&EntityIndex>(), entity.has::<Camera>()) else {
+            continue;
+        };
+        let shape = None
+            .or_else(|| entity.get::<&Sphere>().map(|s| Shape::Sphere(*s)))
+            .or_else(|| entity.get::<&Plane>().map(|s| Shape::Plane(*s)))
+            .or_else(|| entity.get::<&Cuboid>().map(|s| Shape::Cuboid(*s)))
+            .or_else(|| entity.get::<&Triangle>().map(|s| Shape::Triangle(*s)))
+            .or_else(|| entity.get::<&Mesh>().map(|s| Shape::Mesh((*s).clone())));
+        let light = None
+            .or_else(|| entity.get::<&PointLight>().map(|l| Light::Point(*l)))
+            .or_else(|| {
+                entity
+                    .get::<&DirectionalLight>()
+                    .map(|l| Light::Directional(*l))
+            })
+            .or_else(|| entity.get::<&SpotLight>().map(|l| Light::Spot(*l)));
+        let row = (
+            entity.get::<&Name>().map(|n| n.0.clone()),
+            shape,
+            entity.get::<&Transform>().map(|t| *t),
+            entity
+                .get::<&feny::scene::MaterialId>()
+                .map(|m| scene.materials[m.0 as usize]),
+            light,
+        );
+        out.push((index.0, row));
+    }
     out.sort_by_key(|(i, _)| *i);
     out.into_iter().map(|(_, r)| r).collect()
 }
@@ -612,4 +637,52 @@ fn repeat_misuse_is_located_at_the_offending_key() {
             "{entity}:\n{line}"
         );
     }
+}
+
+// --- kind components ---------------------------------------------------------------------
+
+#[test]
+fn each_shape_and_light_kind_is_its_own_component() {
+    let src = scene(
+        "",
+        "[Sphere()], [Cuboid()], [Name(\"big\"), Sphere(radius: 2)],\n\
+         [Name(\"spot\"), SpotLight(position: (0, 4, 0), axis: (0, -1, 0), half_angle: 30)],\n\
+         [PointLight(position: (1, 2, 3))]",
+    );
+    let scene = load_text(&src);
+    // A plain query selects one kind, and only it.
+    let mut radii: Vec<f32> = scene
+        .world
+        .query::<&Sphere>()
+        .iter()
+        .map(|s| s.radius)
+        .collect();
+    radii.sort_by(f32::total_cmp);
+    assert_eq!(radii, [1.0, 2.0]);
+    let spots: Vec<String> = scene
+        .world
+        .query::<(&SpotLight, &Name)>()
+        .iter()
+        .map(|(_, n)| n.0.clone())
+        .collect();
+    assert_eq!(spots, ["spot"]);
+    assert_eq!(
+        feny::scene::shape_counts(&scene.world),
+        [
+            ("Sphere", 2),
+            ("Plane", 0),
+            ("Cuboid", 1),
+            ("Triangle", 0),
+            ("Mesh", 0)
+        ]
+    );
+    assert_eq!(
+        feny::scene::light_counts(&scene.world),
+        [("PointLight", 1), ("DirectionalLight", 0), ("SpotLight", 1)]
+    );
+    // The flat lights keep file order across kinds: the spot is slot 0, the point light 1.
+    let flat = common::flat_from_str(&src);
+    assert_eq!(flat.lights.names, ["spot", "light1"]);
+    assert_eq!(flat.lights.spot[0].slot, 0);
+    assert_eq!(flat.lights.point[0].slot, 1);
 }

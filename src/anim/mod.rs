@@ -3,7 +3,8 @@
 //! An entity's [`Animation`] component (declared with the scene, in
 //! [`crate::scene::animation`]) holds one [`Track`] per animated property, keyed in
 //! seconds. [`animate`] is the per-frame system: it samples every track at the frame's time and
-//! writes the values into the entity's `Transform`, `Light`, `Camera` and (its own copy of) its
+//! writes the values into the entity's `Transform`, light (`PointLight`, `DirectionalLight` or
+//! `SpotLight`), `Camera` and (its own copy of) its
 //! `Material`. Then `FlatScene::extract` flattens the world as for a still image; mesh BVHs
 //! (built once by `flat::build_meshes`) are shared by every frame.
 //!
@@ -22,7 +23,9 @@ pub use crate::scene::animation::{
     Animation, CameraTracks, FrameRange, Interpolation, Key, LightTracks, MAX_FRAMES,
     MaterialTracks, Track, check_frame_count, frame_range, frame_time, track,
 };
-use crate::scene::{Camera, Light, Material, MaterialId, Scene, Transform};
+use crate::scene::{
+    Camera, DirectionalLight, Material, MaterialId, PointLight, Scene, SpotLight, Transform,
+};
 
 fn set<T: track::Value>(slot: &mut T, track: &Option<Track<T>>, time: f32) {
     if let Some(track) = track {
@@ -35,10 +38,14 @@ fn set<T: track::Value>(slot: &mut T, track: &Option<Track<T>>, time: f32) {
 /// own material, see `scene::load`). Properties without a track are left alone, so applying it
 /// twice, or for frames in any order, gives the same world as applying it once.
 pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
-    for (anim, transform, light, camera, material) in world.query_mut::<(
+    for (anim, transform, (point, directional, spot), camera, material) in world.query_mut::<(
         &Animation,
         Option<&mut Transform>,
-        Option<&mut Light>,
+        (
+            Option<&mut PointLight>,
+            Option<&mut DirectionalLight>,
+            Option<&mut SpotLight>,
+        ),
         Option<&mut Camera>,
         Option<&MaterialId>,
     )>() {
@@ -49,8 +56,16 @@ pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
             }
             set(&mut t.scale, &anim.scale, time);
         }
-        if let (Some(tracks), Some(light)) = (&anim.light, light) {
-            animate_light(tracks, light, time);
+        if let Some(tracks) = &anim.light {
+            if let Some(l) = point {
+                animate_point_light(tracks, l, time);
+            }
+            if let Some(l) = directional {
+                animate_directional_light(tracks, l, time);
+            }
+            if let Some(l) = spot {
+                animate_spot_light(tracks, l, time);
+            }
         }
         if let (Some(tracks), Some(c)) = (&anim.camera, camera) {
             set(&mut c.eye, &tracks.eye, time);
@@ -84,53 +99,60 @@ pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
     }
 }
 
-fn animate_light(tracks: &LightTracks, light: &mut Light, time: f32) {
-    let colors = |a: &mut Vec3, d: &mut Vec3, s: &mut Vec3, k: &mut f32| {
-        set(a, &tracks.ambient, time);
-        set(d, &tracks.diffuse, time);
-        set(s, &tracks.specular, time);
-        set(k, &tracks.intensity, time);
-        *a = a.max(Vec3::ZERO);
-        *d = d.max(Vec3::ZERO);
-        *s = s.max(Vec3::ZERO);
-        *k = k.max(0.0);
-    };
-    match light {
-        Light::Point(l) => {
-            colors(
-                &mut l.ambient,
-                &mut l.diffuse,
-                &mut l.specular,
-                &mut l.intensity,
-            );
-            set(&mut l.position, &tracks.position, time);
-            set(&mut l.attenuation, &tracks.attenuation, time);
-            l.attenuation = l.attenuation.max(Vec3::ZERO);
-        }
-        Light::Directional(l) => {
-            colors(
-                &mut l.ambient,
-                &mut l.diffuse,
-                &mut l.specular,
-                &mut l.intensity,
-            );
-            set(&mut l.direction, &tracks.direction, time);
-        }
-        Light::Spot(l) => {
-            colors(
-                &mut l.ambient,
-                &mut l.diffuse,
-                &mut l.specular,
-                &mut l.intensity,
-            );
-            set(&mut l.position, &tracks.position, time);
-            set(&mut l.axis, &tracks.axis, time);
-            set(&mut l.half_angle, &tracks.half_angle, time);
-            set(&mut l.attenuation, &tracks.attenuation, time);
-            l.half_angle = l.half_angle.clamp(1e-3, 90.0);
-            l.attenuation = l.attenuation.max(Vec3::ZERO);
-        }
-    }
+/// The tracks every light kind has: its three colours and intensity, kept non-negative.
+fn animate_colors(
+    tracks: &LightTracks,
+    (ambient, diffuse, specular, intensity): (&mut Vec3, &mut Vec3, &mut Vec3, &mut f32),
+    time: f32,
+) {
+    set(ambient, &tracks.ambient, time);
+    set(diffuse, &tracks.diffuse, time);
+    set(specular, &tracks.specular, time);
+    set(intensity, &tracks.intensity, time);
+    *ambient = ambient.max(Vec3::ZERO);
+    *diffuse = diffuse.max(Vec3::ZERO);
+    *specular = specular.max(Vec3::ZERO);
+    *intensity = intensity.max(0.0);
+}
+
+fn animate_point_light(tracks: &LightTracks, l: &mut PointLight, time: f32) {
+    let colors = (
+        &mut l.ambient,
+        &mut l.diffuse,
+        &mut l.specular,
+        &mut l.intensity,
+    );
+    animate_colors(tracks, colors, time);
+    set(&mut l.position, &tracks.position, time);
+    set(&mut l.attenuation, &tracks.attenuation, time);
+    l.attenuation = l.attenuation.max(Vec3::ZERO);
+}
+
+fn animate_directional_light(tracks: &LightTracks, l: &mut DirectionalLight, time: f32) {
+    let colors = (
+        &mut l.ambient,
+        &mut l.diffuse,
+        &mut l.specular,
+        &mut l.intensity,
+    );
+    animate_colors(tracks, colors, time);
+    set(&mut l.direction, &tracks.direction, time);
+}
+
+fn animate_spot_light(tracks: &LightTracks, l: &mut SpotLight, time: f32) {
+    let colors = (
+        &mut l.ambient,
+        &mut l.diffuse,
+        &mut l.specular,
+        &mut l.intensity,
+    );
+    animate_colors(tracks, colors, time);
+    set(&mut l.position, &tracks.position, time);
+    set(&mut l.axis, &tracks.axis, time);
+    set(&mut l.half_angle, &tracks.half_angle, time);
+    set(&mut l.attenuation, &tracks.attenuation, time);
+    l.half_angle = l.half_angle.clamp(1e-3, 90.0);
+    l.attenuation = l.attenuation.max(Vec3::ZERO);
 }
 
 /// Whether the world's camera, after animation, still defines a view: its eye and target

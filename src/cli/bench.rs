@@ -224,29 +224,43 @@ type CameraTuple = (DVec3, DVec3, DVec3, f64);
 fn scene_triangles(path: &Path) -> Result<(Vec<[Vec3; 3]>, Option<CameraTuple>)> {
     let scene = scene::load(path)?;
     let mut triangles = Vec::new();
-    let mut shapes: Vec<_> = scene
+    // Place each Triangle and each Mesh instance in the world, in file order.
+    let place = |t: Option<&scene::Transform>, corners: &[[Vec3; 3]]| -> Vec<[Vec3; 3]> {
+        let m = t.map_or(glam::Affine3A::IDENTITY, |t| t.matrix());
+        corners
+            .iter()
+            .map(|c| c.map(|p| m.transform_point3(p)))
+            .collect()
+    };
+    let mut placed: Vec<(u32, Vec<[Vec3; 3]>)> = Vec::new();
+    for (i, t, transform) in scene
         .world
         .query::<(
             &scene::EntityIndex,
-            &scene::Shape,
+            &scene::Triangle,
             Option<&scene::Transform>,
-            Option<&scene::MeshId>,
         )>()
         .iter()
-        .map(|(i, s, t, m)| (i.0, s.clone(), t.copied(), m.copied()))
-        .collect();
-    shapes.sort_by_key(|s| s.0);
-    for (_, shape, transform, mesh) in shapes {
-        let m = transform.map_or(glam::Affine3A::IDENTITY, |t| t.matrix());
-        let place = |t: &[Vec3; 3]| t.map(|p| m.transform_point3(p));
-        match (shape, mesh) {
-            (scene::Shape::Triangle(t), _) => triangles.push(place(&[t.a, t.b, t.c])),
-            (scene::Shape::Mesh(_), Some(id)) => {
-                triangles.extend(scene.meshes[id.0 as usize].triangles.iter().map(place));
-            }
-            _ => {}
-        }
+    {
+        placed.push((i.0, place(transform, &[[t.a, t.b, t.c]])));
     }
+    for (i, id, transform) in scene
+        .world
+        .query::<(
+            &scene::EntityIndex,
+            &scene::MeshId,
+            Option<&scene::Transform>,
+        )>()
+        .with::<&scene::Mesh>()
+        .iter()
+    {
+        placed.push((
+            i.0,
+            place(transform, &scene.meshes[id.0 as usize].triangles),
+        ));
+    }
+    placed.sort_by_key(|p| p.0);
+    triangles.extend(placed.into_iter().flat_map(|(_, t)| t));
     let c = feny::flat::world_camera(&scene);
     let camera = Some((
         c.eye.as_dvec3(),

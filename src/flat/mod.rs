@@ -14,8 +14,8 @@ use glam::{Affine3A, Mat3A, Vec3};
 
 use crate::accel::{Aabb, Bvh, TriangleBvh};
 use crate::scene::{
-    Camera, EntityIndex, Light, Material, MaterialId, MeshAsset, MeshId, Name, Scene, Settings,
-    Shape, Transform,
+    Camera, Cuboid, DirectionalLight, EntityIndex, Material, MaterialId, Mesh, MeshAsset, MeshId,
+    Name, Plane, PointLight, Scene, Settings, Sphere, SpotLight, Transform, Triangle,
 };
 pub use camera::PinholeCamera;
 pub use lights::Lights;
@@ -173,16 +173,42 @@ fn extract_with_entities(
     materials.push(Material::default());
     let default_material = (materials.len() - 1) as u32;
 
-    // Flatten each shape entity into an object, in file order so that ids and output never
-    // depend on archetype order.
-    let mut shapes: Vec<(u32, hecs::Entity, Object)> = world
-        .query::<(hecs::Entity, ShapeQuery)>()
-        .iter()
-        .map(|(entity, parts)| {
-            let object = flatten_object(parts, &materials, meshes, default_material);
-            (object.id, entity, object)
-        })
-        .collect();
+    // Flatten each shape entity into an object, kind by kind, then put them in file order so
+    // that ids and output never depend on archetype order.
+    let mut shapes: Vec<(u32, hecs::Entity, Object)> = Vec::new();
+    let mut flatten = |found: Vec<(hecs::Entity, Object)>| {
+        shapes.extend(found.into_iter().map(|(e, o)| (o.id, e, o)));
+    };
+    flatten(flatten_kind::<Sphere>(
+        world,
+        &materials,
+        meshes,
+        default_material,
+    ));
+    flatten(flatten_kind::<Plane>(
+        world,
+        &materials,
+        meshes,
+        default_material,
+    ));
+    flatten(flatten_kind::<Cuboid>(
+        world,
+        &materials,
+        meshes,
+        default_material,
+    ));
+    flatten(flatten_kind::<Triangle>(
+        world,
+        &materials,
+        meshes,
+        default_material,
+    ));
+    flatten(flatten_kind::<Mesh>(
+        world,
+        &materials,
+        meshes,
+        default_material,
+    ));
     shapes.sort_by_key(|(i, _, _)| *i);
 
     // Put the bounded objects first (the top-level BVH indexes them), the infinite planes after.
@@ -217,43 +243,121 @@ fn extract_with_entities(
     (flat, entities)
 }
 
-/// The components a shape entity is flattened from.
-type ShapeQuery<'a> = (
+/// A shape component: what it becomes in object space.
+trait ShapeKind: hecs::Component {
+    /// The object-space shape; `mesh` is the entity's `MeshId` (meshes only).
+    fn object_shape(&self, mesh: Option<&MeshId>) -> ObjectShape;
+}
+
+impl ShapeKind for Sphere {
+    fn object_shape(&self, _: Option<&MeshId>) -> ObjectShape {
+        ObjectShape::Sphere {
+            radius: self.radius,
+        }
+    }
+}
+
+impl ShapeKind for Plane {
+    fn object_shape(&self, _: Option<&MeshId>) -> ObjectShape {
+        ObjectShape::Plane {
+            normal: self.normal / self.normal.length(),
+            offset: self.offset,
+        }
+    }
+}
+
+impl ShapeKind for Cuboid {
+    fn object_shape(&self, _: Option<&MeshId>) -> ObjectShape {
+        ObjectShape::Cuboid {
+            half: self.size * 0.5,
+        }
+    }
+}
+
+impl ShapeKind for Triangle {
+    fn object_shape(&self, _: Option<&MeshId>) -> ObjectShape {
+        ObjectShape::Triangle {
+            corners: [self.a, self.b, self.c],
+        }
+    }
+}
+
+impl ShapeKind for Mesh {
+    fn object_shape(&self, mesh: Option<&MeshId>) -> ObjectShape {
+        ObjectShape::Mesh {
+            mesh: mesh.map_or(0, |m| m.0),
+        }
+    }
+}
+
+/// The components a shape entity of kind `K` is flattened from.
+type ShapeQuery<'a, K> = (
     &'a EntityIndex,
-    &'a Shape,
+    &'a K,
     Option<&'a Transform>,
     Option<&'a MaterialId>,
     Option<&'a MeshId>,
 );
 
+/// Every entity with a `K` shape, as objects placed in the world (in archetype order).
+fn flatten_kind<K: ShapeKind>(
+    world: &hecs::World,
+    materials: &[Material],
+    meshes: &[Arc<MeshAccel>],
+    default_material: u32,
+) -> Vec<(hecs::Entity, Object)> {
+    world
+        .query::<(hecs::Entity, ShapeQuery<K>)>()
+        .iter()
+        .map(|(entity, (index, shape, transform, material, mesh))| {
+            let shape = shape.object_shape(mesh);
+            let object = flatten_object(
+                index,
+                shape,
+                transform,
+                material,
+                materials,
+                meshes,
+                default_material,
+            );
+            (entity, object)
+        })
+        .collect()
+}
+
+/// The shape entity `entity` of kind `K` as an object placed in the world, if it is one.
+fn flatten_one<K: ShapeKind>(
+    world: &hecs::World,
+    entity: hecs::Entity,
+    materials: &[Material],
+    meshes: &[Arc<MeshAccel>],
+    default_material: u32,
+) -> Option<Object> {
+    let mut query = world.query_one::<ShapeQuery<K>>(entity);
+    let (index, shape, transform, material, mesh) = query.get().ok()?;
+    let shape = shape.object_shape(mesh);
+    Some(flatten_object(
+        index,
+        shape,
+        transform,
+        material,
+        materials,
+        meshes,
+        default_material,
+    ))
+}
+
 /// One shape entity as an object placed in the world. `materials` ends with the default one.
 fn flatten_object(
-    (index, shape, transform, material, mesh_id): (
-        &EntityIndex,
-        &Shape,
-        Option<&Transform>,
-        Option<&MaterialId>,
-        Option<&MeshId>,
-    ),
+    index: &EntityIndex,
+    shape: ObjectShape,
+    transform: Option<&Transform>,
+    material: Option<&MaterialId>,
     materials: &[Material],
     meshes: &[Arc<MeshAccel>],
     default_material: u32,
 ) -> Object {
     let to_world = transform.map_or(Affine3A::IDENTITY, Transform::matrix);
-    let shape = match shape {
-        Shape::Sphere(s) => ObjectShape::Sphere { radius: s.radius },
-        Shape::Plane(p) => ObjectShape::Plane {
-            normal: p.normal / p.normal.length(),
-            offset: p.offset,
-        },
-        Shape::Cuboid(c) => ObjectShape::Cuboid { half: c.size * 0.5 },
-        Shape::Triangle(t) => ObjectShape::Triangle {
-            corners: [t.a, t.b, t.c],
-        },
-        Shape::Mesh(_) => ObjectShape::Mesh {
-            mesh: mesh_id.map_or(0, |m| m.0),
-        },
-    };
     let material = match (material, &shape) {
         (Some(m), _) => m.0,
         (None, ObjectShape::Mesh { .. }) => u32::MAX,
@@ -406,12 +510,30 @@ impl IncrementalExtract {
             let Some(&slot) = self.slots.get(&entity) else {
                 continue; // a light or the camera: extracted below
             };
-            let mut query = scene.world.query_one::<ShapeQuery>(entity);
-            let Ok(parts) = query.get() else {
+            // The kind cannot change between frames: query the one the object was made from.
+            let world = &scene.world;
+            let (materials, meshes) = (&flat.materials, &flat.meshes);
+            let refreshed = match flat.objects[slot].shape {
+                ObjectShape::Sphere { .. } => {
+                    flatten_one::<Sphere>(world, entity, materials, meshes, default_material)
+                }
+                ObjectShape::Plane { .. } => {
+                    flatten_one::<Plane>(world, entity, materials, meshes, default_material)
+                }
+                ObjectShape::Cuboid { .. } => {
+                    flatten_one::<Cuboid>(world, entity, materials, meshes, default_material)
+                }
+                ObjectShape::Triangle { .. } => {
+                    flatten_one::<Triangle>(world, entity, materials, meshes, default_material)
+                }
+                ObjectShape::Mesh { .. } => {
+                    flatten_one::<Mesh>(world, entity, materials, meshes, default_material)
+                }
+            };
+            let Some(object) = refreshed else {
                 continue;
             };
-            flat.objects[slot] =
-                flatten_object(parts, &flat.materials, &flat.meshes, default_material);
+            flat.objects[slot] = object;
             if slot < flat.first_plane {
                 self.boxes[slot] = world_bounds(&flat.objects[slot], &flat.meshes);
                 stats.refitted = true;
@@ -514,48 +636,71 @@ fn extract_camera(scene: &Scene, settings: &Settings) -> PinholeCamera {
     )
 }
 
+/// The lights, one array per kind, each light's slot its rank in file order.
 fn extract_lights(world: &hecs::World) -> Lights {
-    let mut found: Vec<(u32, Option<String>, Light, Option<Transform>)> = world
-        .query::<(&EntityIndex, &Light, Option<&Name>, Option<&Transform>)>()
-        .iter()
-        .map(|(i, l, n, t)| (i.0, n.map(|n| n.0.clone()), *l, t.copied()))
-        .collect();
-    found.sort_by_key(|f| f.0);
-    let mut lights = Lights::default();
-    for (slot, (_, name, light, transform)) in found.into_iter().enumerate() {
-        let slot_u = slot as u32;
-        let m = transform.map_or(Affine3A::IDENTITY, |t| t.matrix());
-        lights
-            .names
-            .push(name.unwrap_or_else(|| format!("light{slot}")));
-        let colors = light.colors();
-        match light {
-            Light::Point(p) => lights.point.push(lights::PointLight {
-                position: m.transform_point3(p.position),
-                colors,
-                attenuation: p.attenuation,
-                slot: slot_u,
-            }),
-            Light::Directional(d) => lights.directional.push(lights::DirectionalLight {
-                to_light: -m.transform_vector3(d.direction).normalize(),
-                colors,
-                slot: slot_u,
-            }),
-            Light::Spot(s) => lights.spot.push(lights::SpotLight {
-                position: m.transform_point3(s.position),
-                axis: m.transform_vector3(s.axis).normalize(),
-                cos_half_angle: s.half_angle.to_radians().cos(),
-                cos_full: if s.edge > 0.0 {
-                    (s.half_angle - s.edge.min(s.half_angle)).to_radians().cos()
-                } else {
-                    s.half_angle.to_radians().cos()
-                },
-                exponent: s.exponent,
-                colors,
-                attenuation: s.attenuation,
-                slot: slot_u,
-            }),
-        }
+    // Number the lights of every kind in file order: that order gives each its slot and name.
+    fn names_of<K: hecs::Component>(world: &hecs::World) -> Vec<(u32, Option<String>)> {
+        let mut query = world.query::<(&EntityIndex, Option<&Name>)>().with::<&K>();
+        let found = query.iter();
+        found.map(|(i, n)| (i.0, n.map(|n| n.0.clone()))).collect()
     }
+    let mut named = names_of::<PointLight>(world);
+    named.extend(names_of::<DirectionalLight>(world));
+    named.extend(names_of::<SpotLight>(world));
+    named.sort_by_key(|n| n.0);
+    let slot_of = |index: &EntityIndex| named.partition_point(|n| n.0 < index.0) as u32;
+    let place = |t: Option<&Transform>| t.map_or(Affine3A::IDENTITY, Transform::matrix);
+
+    // Flatten each kind into its own array, in slot order.
+    let mut lights = Lights::default();
+    for (index, p, t) in world
+        .query::<(&EntityIndex, &PointLight, Option<&Transform>)>()
+        .iter()
+    {
+        lights.point.push(lights::PointLight {
+            position: place(t).transform_point3(p.position),
+            colors: p.colors(),
+            attenuation: p.attenuation,
+            slot: slot_of(index),
+        });
+    }
+    for (index, d, t) in world
+        .query::<(&EntityIndex, &DirectionalLight, Option<&Transform>)>()
+        .iter()
+    {
+        lights.directional.push(lights::DirectionalLight {
+            to_light: -place(t).transform_vector3(d.direction).normalize(),
+            colors: d.colors(),
+            slot: slot_of(index),
+        });
+    }
+    for (index, s, t) in world
+        .query::<(&EntityIndex, &SpotLight, Option<&Transform>)>()
+        .iter()
+    {
+        let m = place(t);
+        lights.spot.push(lights::SpotLight {
+            position: m.transform_point3(s.position),
+            axis: m.transform_vector3(s.axis).normalize(),
+            cos_half_angle: s.half_angle.to_radians().cos(),
+            cos_full: if s.edge > 0.0 {
+                (s.half_angle - s.edge.min(s.half_angle)).to_radians().cos()
+            } else {
+                s.half_angle.to_radians().cos()
+            },
+            exponent: s.exponent,
+            colors: s.colors(),
+            attenuation: s.attenuation,
+            slot: slot_of(index),
+        });
+    }
+    lights.point.sort_by_key(|l| l.slot);
+    lights.directional.sort_by_key(|l| l.slot);
+    lights.spot.sort_by_key(|l| l.slot);
+    lights.names = named
+        .into_iter()
+        .enumerate()
+        .map(|(slot, (_, name))| name.unwrap_or_else(|| format!("light{slot}")))
+        .collect();
     lights
 }

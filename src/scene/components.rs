@@ -1,8 +1,10 @@
 //! The scene's components: what a scene file says, and what the `hecs::World` holds.
 //!
-//! One type per component family, deserialised straight from RON (`deny_unknown_fields`
-//! everywhere, so a typo is an error, never silently ignored) and spawned unchanged into the
-//! world. Every field is documented with its unit and default; `docs/scene-format.md` is the
+//! One type per component, deserialised straight from RON (`deny_unknown_fields` everywhere,
+//! so a typo is an error, never silently ignored) and spawned unchanged into the world. Each
+//! shape kind (`Sphere`, `Plane`, `Cuboid`, `Triangle`, `Mesh`) and each light kind
+//! (`PointLight`, `DirectionalLight`, `SpotLight`) is its own component, so a system queries
+//! exactly the kinds it handles (`world.query::<(&Sphere, Option<&Transform>)>()`). Every field is documented with its unit and default; `docs/scene-format.md` is the
 //! user's reference and `tests/reference.rs` checks that it names every field listed here.
 
 use glam::{Affine3A, EulerRot, Quat, Vec3};
@@ -127,32 +129,38 @@ pub struct Mesh {
     pub smooth: bool,
 }
 
-/// The geometry of an entity (a world component): exactly one per shape entity.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Shape {
-    /// See [`Sphere`].
-    Sphere(Sphere),
-    /// See [`Plane`].
-    Plane(Plane),
-    /// See [`Cuboid`].
-    Cuboid(Cuboid),
-    /// See [`Triangle`].
-    Triangle(Triangle),
-    /// See [`Mesh`].
-    Mesh(Mesh),
+/// The shape kinds, as written in a scene file: an entity has at most one of these components.
+pub const SHAPE_KINDS: [&str; 5] = ["Sphere", "Plane", "Cuboid", "Triangle", "Mesh"];
+
+/// The light kinds, as written in a scene file: an entity has at most one of these components.
+pub const LIGHT_KINDS: [&str; 3] = ["PointLight", "DirectionalLight", "SpotLight"];
+
+/// The kind of shape an entity has (`"Sphere"`, …), if it has one.
+pub fn shape_kind(entity: hecs::EntityRef<'_>) -> Option<&'static str> {
+    let kinds = [
+        entity.has::<Sphere>(),
+        entity.has::<Plane>(),
+        entity.has::<Cuboid>(),
+        entity.has::<Triangle>(),
+        entity.has::<Mesh>(),
+    ];
+    SHAPE_KINDS
+        .into_iter()
+        .zip(kinds)
+        .find_map(|(k, has)| has.then_some(k))
 }
 
-impl Shape {
-    /// The variant name as written in a scene file.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Shape::Sphere(_) => "Sphere",
-            Shape::Plane(_) => "Plane",
-            Shape::Cuboid(_) => "Cuboid",
-            Shape::Triangle(_) => "Triangle",
-            Shape::Mesh(_) => "Mesh",
-        }
-    }
+/// The kind of light an entity has (`"PointLight"`, …), if it has one.
+pub fn light_kind(entity: hecs::EntityRef<'_>) -> Option<&'static str> {
+    let kinds = [
+        entity.has::<PointLight>(),
+        entity.has::<DirectionalLight>(),
+        entity.has::<SpotLight>(),
+    ];
+    LIGHT_KINDS
+        .into_iter()
+        .zip(kinds)
+        .find_map(|(k, has)| has.then_some(k))
 }
 
 fn yes() -> bool {
@@ -364,45 +372,26 @@ pub struct SpotLight {
     pub attenuation: Vec3,
 }
 
-/// A light (a world component).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Light {
-    /// See [`PointLight`].
-    Point(PointLight),
-    /// See [`DirectionalLight`].
-    Directional(DirectionalLight),
-    /// See [`SpotLight`].
-    Spot(SpotLight),
-}
-
 fn no_attenuation() -> Vec3 {
     Vec3::new(1.0, 0.0, 0.0)
 }
 
-impl Light {
-    /// The light's three colours with `intensity` applied.
-    pub fn colors(&self) -> LightColors {
-        let (a, d, s, k) = match *self {
-            Light::Point(l) => (l.ambient, l.diffuse, l.specular, l.intensity),
-            Light::Directional(l) => (l.ambient, l.diffuse, l.specular, l.intensity),
-            Light::Spot(l) => (l.ambient, l.diffuse, l.specular, l.intensity),
-        };
-        LightColors {
-            ambient: a * k,
-            diffuse: d * k,
-            specular: s * k,
+/// `colors()` for each light kind: the three colours with `intensity` applied.
+macro_rules! light_colors {
+    ($($kind:ident),*) => {$(
+        impl $kind {
+            /// The light's three colours with `intensity` applied.
+            pub fn colors(&self) -> LightColors {
+                LightColors {
+                    ambient: self.ambient * self.intensity,
+                    diffuse: self.diffuse * self.intensity,
+                    specular: self.specular * self.intensity,
+                }
+            }
         }
-    }
-
-    /// The variant name as written in a scene file.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Light::Point(_) => "PointLight",
-            Light::Directional(_) => "DirectionalLight",
-            Light::Spot(_) => "SpotLight",
-        }
-    }
+    )*};
 }
+light_colors!(PointLight, DirectionalLight, SpotLight);
 
 /// `Camera(eye: (0, 1, 5), target: (0, 0, 0), up: (0, 1, 0), fov: 45)`: a pinhole camera.
 ///

@@ -36,6 +36,28 @@ pub struct EntityIndex(pub u32);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MeshId(pub u32);
 
+/// How many entities have each shape kind, in [`SHAPE_KINDS`] order.
+pub fn shape_counts(world: &hecs::World) -> [(&'static str, usize); 5] {
+    let count = |n: usize, k: usize| (SHAPE_KINDS[k], n);
+    [
+        count(world.query::<&Sphere>().iter().count(), 0),
+        count(world.query::<&Plane>().iter().count(), 1),
+        count(world.query::<&Cuboid>().iter().count(), 2),
+        count(world.query::<&Triangle>().iter().count(), 3),
+        count(world.query::<&Mesh>().iter().count(), 4),
+    ]
+}
+
+/// How many entities have each light kind, in [`LIGHT_KINDS`] order.
+pub fn light_counts(world: &hecs::World) -> [(&'static str, usize); 3] {
+    let count = |n: usize, k: usize| (LIGHT_KINDS[k], n);
+    [
+        count(world.query::<&PointLight>().iter().count(), 0),
+        count(world.query::<&DirectionalLight>().iter().count(), 1),
+        count(world.query::<&SpotLight>().iter().count(), 2),
+    ]
+}
+
 /// A loaded scene: the world plus what is shared between its entities.
 pub struct Scene {
     /// The scene file.
@@ -276,19 +298,18 @@ impl<'a> Spawner<'a> {
                             .into());
                     }
                     shape = Some(word);
-                    let s = match component {
-                        Component::Sphere(s) => Shape::Sphere(*s),
-                        Component::Plane(p) => Shape::Plane(*p),
-                        Component::Cuboid(c) => Shape::Cuboid(*c),
-                        Component::Triangle(t) => Shape::Triangle(*t),
+                    // Each kind is its own component, so systems query the kinds they handle.
+                    match component {
+                        Component::Sphere(s) => b.add(*s),
+                        Component::Plane(p) => b.add(*p),
+                        Component::Cuboid(c) => b.add(*c),
+                        Component::Triangle(t) => b.add(*t),
                         Component::Mesh(m) => {
                             let id = self.mesh(m, span.clone())?;
-                            b.add(MeshId(id));
-                            Shape::Mesh(m.clone())
+                            b.add(MeshId(id)).add(m.clone())
                         }
                         _ => unreachable!("matched shape components above"),
                     };
-                    b.add(s);
                 }
                 Component::Material(m) => {
                     duplicate(has_material, "Material")?;
@@ -319,12 +340,12 @@ impl<'a> Spawner<'a> {
                             .into());
                     }
                     light = Some(word);
-                    b.add(match component {
-                        Component::PointLight(l) => Light::Point(*l),
-                        Component::DirectionalLight(l) => Light::Directional(*l),
-                        Component::SpotLight(l) => Light::Spot(*l),
+                    match component {
+                        Component::PointLight(l) => b.add(*l),
+                        Component::DirectionalLight(l) => b.add(*l),
+                        Component::SpotLight(l) => b.add(*l),
                         _ => unreachable!("matched light components above"),
-                    });
+                    };
                 }
                 Component::Camera(c) => {
                     duplicate(has_camera, "Camera")?;
@@ -436,55 +457,47 @@ impl<'a> Spawner<'a> {
         }
         if let Some(tracks) = &a.light {
             let at = field(span.start, "light");
-            let Some(light) = b.get::<&Light>().copied() else {
-                return Err(missing(
-                    at,
-                    "light",
-                    "put the Animation on the light's entity, or add a PointLight, DirectionalLight or SpotLight",
-                ));
+            let (point, directional, spot) = (
+                b.has::<PointLight>(),
+                b.has::<DirectionalLight>(),
+                b.has::<SpotLight>(),
+            );
+            let kind = match (point, directional, spot) {
+                (true, _, _) => "PointLight",
+                (_, true, _) => "DirectionalLight",
+                (_, _, true) => "SpotLight",
+                _ => {
+                    return Err(missing(
+                        at,
+                        "light",
+                        "put the Animation on the light's entity, or add a PointLight, DirectionalLight or SpotLight",
+                    ));
+                }
             };
-            let kind = light.kind();
             let present: [(&str, bool, bool); 5] = [
                 // (field, animated, the light has it)
-                (
-                    "position",
-                    tracks.position.is_some(),
-                    !matches!(light, Light::Directional(_)),
-                ),
-                (
-                    "direction",
-                    tracks.direction.is_some(),
-                    matches!(light, Light::Directional(_)),
-                ),
-                (
-                    "axis",
-                    tracks.axis.is_some(),
-                    matches!(light, Light::Spot(_)),
-                ),
-                (
-                    "half_angle",
-                    tracks.half_angle.is_some(),
-                    matches!(light, Light::Spot(_)),
-                ),
-                (
-                    "attenuation",
-                    tracks.attenuation.is_some(),
-                    !matches!(light, Light::Directional(_)),
-                ),
+                ("position", tracks.position.is_some(), !directional),
+                ("direction", tracks.direction.is_some(), directional),
+                ("axis", tracks.axis.is_some(), spot),
+                ("half_angle", tracks.half_angle.is_some(), spot),
+                ("attenuation", tracks.attenuation.is_some(), !directional),
             ];
             for (name, animated, has) in present {
                 if animated && !has {
+                    let fields = if directional {
+                        "a DirectionalLight has direction, ambient, diffuse, specular and intensity"
+                    } else if point {
+                        "a PointLight has position, attenuation, ambient, diffuse, specular and intensity"
+                    } else {
+                        "a SpotLight has position, axis, half_angle, attenuation, ambient, diffuse, specular and intensity"
+                    };
                     return Err(self
                         .error(
                             field(at.start, name),
                             format!("a {kind} has no `{name}` to animate"),
                             "not a field of this light",
                         )
-                        .with_help(match light {
-                            Light::Directional(_) => "a DirectionalLight has direction, ambient, diffuse, specular and intensity",
-                            Light::Point(_) => "a PointLight has position, attenuation, ambient, diffuse, specular and intensity",
-                            Light::Spot(_) => "a SpotLight has position, axis, half_angle, attenuation, ambient, diffuse, specular and intensity",
-                        })
+                        .with_help(fields)
                         .into());
                 }
             }
