@@ -55,14 +55,25 @@ fn triangle_bvh_is_the_same_on_1_2_and_3_threads() {
     assert!(one.stats().nodes > 1000, "{}", one.stats());
     for threads in [2, 3] {
         let other = on_threads(threads, || TriangleBvh::build(&tris));
-        assert!(one.same_tree(&other), "{threads} threads built another tree");
-        assert_eq!(shape(one.stats()), shape(other.stats()), "{threads} threads");
+        assert!(
+            one.same_tree(&other),
+            "{threads} threads built another tree"
+        );
+        assert_eq!(
+            shape(one.stats()),
+            shape(other.stats()),
+            "{threads} threads"
+        );
     }
     // and the tree finds what brute force finds
     for _ in 0..200 {
         let o = rng.point() * 1.6 - 0.3 + Vec3::Y;
         let ray = Ray::new(o, rng.point() - Vec3::new(0.5, 1.5, 0.5));
-        assert_eq!(one.intersect(&ray), brute::intersect(&tris, &ray), "{ray:?}");
+        assert_eq!(
+            one.intersect(&ray),
+            brute::intersect(&tris, &ray),
+            "{ray:?}"
+        );
     }
 }
 
@@ -79,8 +90,15 @@ fn box_bvh_is_the_same_on_1_2_and_3_threads() {
     assert_eq!(one.stats().primitives_in_tree, boxes.len());
     for threads in [2, 3] {
         let other = on_threads(threads, || Bvh::build(&boxes));
-        assert!(one.same_tree(&other), "{threads} threads built another tree");
-        assert_eq!(shape(one.stats()), shape(other.stats()), "{threads} threads");
+        assert!(
+            one.same_tree(&other),
+            "{threads} threads built another tree"
+        );
+        assert_eq!(
+            shape(one.stats()),
+            shape(other.stats()),
+            "{threads} threads"
+        );
     }
 }
 

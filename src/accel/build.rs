@@ -139,29 +139,55 @@ fn info(prims: &[PrimRef]) -> Info {
     }
 }
 
-/// Per-axis bins (only the first `nb` are used for a node).
+/// Per-axis bins (only the first `nb` are used for a node). Each axis has two sets,
+/// bins `k` and `MAX_BINS + k`, filled by alternate primitives and then merged:
+/// consecutive primitives often fall into the same bin, and with one set each update
+/// would wait for the previous one's store.
 #[derive(Clone)]
 pub(crate) struct Bins {
-    lo: [[f32x4; MAX_BINS]; 3],
-    hi: [[f32x4; MAX_BINS]; 3],
-    n: [[u32; MAX_BINS]; 3],
+    lo: [[f32x4; 2 * MAX_BINS]; 3],
+    hi: [[f32x4; 2 * MAX_BINS]; 3],
+    n: [[u32; 2 * MAX_BINS]; 3],
 }
 
 impl Bins {
     fn new() -> Box<Self> {
         Box::new(Bins {
-            lo: [[INF4; MAX_BINS]; 3],
-            hi: [[NINF4; MAX_BINS]; 3],
-            n: [[0; MAX_BINS]; 3],
+            lo: [[INF4; 2 * MAX_BINS]; 3],
+            hi: [[NINF4; 2 * MAX_BINS]; 3],
+            n: [[0; 2 * MAX_BINS]; 3],
         })
     }
     fn reset(&mut self, nb: usize) {
         for a in 0..3 {
-            self.lo[a][..nb].fill(INF4);
-            self.hi[a][..nb].fill(NINF4);
-            self.n[a][..nb].fill(0);
+            for set in [0, MAX_BINS] {
+                self.lo[a][set..set + nb].fill(INF4);
+                self.hi[a][set..set + nb].fill(NINF4);
+                self.n[a][set..set + nb].fill(0);
+            }
         }
     }
+    /// Adds `p` to bins `k` (per axis) of set `set` (0 or `MAX_BINS`).
+    #[inline(always)]
+    fn add(&mut self, set: usize, k: [i32; 4], p: &PrimRef) {
+        for a in 0..3 {
+            let k = set + k[a] as usize;
+            self.lo[a][k] = self.lo[a][k].fast_min(p.lo);
+            self.hi[a][k] = self.hi[a][k].fast_max(p.hi);
+            self.n[a][k] += 1;
+        }
+    }
+    /// Merges the second set into the first (bins `..nb`).
+    fn fold(&mut self, nb: usize) {
+        for a in 0..3 {
+            for k in 0..nb {
+                self.lo[a][k] = self.lo[a][k].fast_min(self.lo[a][MAX_BINS + k]);
+                self.hi[a][k] = self.hi[a][k].fast_max(self.hi[a][MAX_BINS + k]);
+                self.n[a][k] += self.n[a][MAX_BINS + k];
+            }
+        }
+    }
+    /// Merges the first sets of two bin arrays.
     fn merge(mut self: Box<Self>, o: Box<Bins>) -> Box<Bins> {
         for a in 0..3 {
             for k in 0..MAX_BINS {
@@ -212,16 +238,17 @@ impl Mapping {
     }
 }
 
-fn bin_seq(prims: &[PrimRef], m: &Mapping, b: &mut Bins) {
-    for p in prims {
-        let k = m.bin(p);
-        for a in 0..3 {
-            let k = k[a] as usize;
-            b.lo[a][k] = b.lo[a][k].fast_min(p.lo);
-            b.hi[a][k] = b.hi[a][k].fast_max(p.hi);
-            b.n[a][k] += 1;
-        }
+/// Bins `prims` into the first `nb` bins of (reset) `b`.
+fn bin_seq(prims: &[PrimRef], m: &Mapping, nb: usize, b: &mut Bins) {
+    let mut pairs = prims.chunks_exact(2);
+    for pair in &mut pairs {
+        b.add(0, m.bin(&pair[0]), &pair[0]);
+        b.add(MAX_BINS, m.bin(&pair[1]), &pair[1]);
     }
+    for p in pairs.remainder() {
+        b.add(0, m.bin(p), p);
+    }
+    b.fold(nb);
 }
 
 /// Outcome of [`split`].
@@ -351,14 +378,14 @@ fn split(
             .par_chunks(PAR_BINNING / 4)
             .map(|c| {
                 let mut b = Bins::new();
-                bin_seq(c, &m, &mut b);
+                bin_seq(c, &m, nb, &mut b);
                 b
             })
             .reduce(Bins::new, Bins::merge);
         *bins = *par;
     } else {
         bins.reset(nb);
-        bin_seq(prims, &m, bins);
+        bin_seq(prims, &m, nb, bins);
     }
     let mut best = (f64::INFINITY, 0usize, 0usize);
     for a in 0..3 {
@@ -618,7 +645,10 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
             || Cand::new(pl, il, 0, mid, d, li, p, &mut Bins::new()),
             || Cand::new(pr, ir, 0, c.n - mid, d, ri, p, &mut Bins::new()),
         );
-        let l = Cand { start: c.start, ..l };
+        let l = Cand {
+            start: c.start,
+            ..l
+        };
         r.start = c.start + mid;
         (l, r)
     });

@@ -98,7 +98,11 @@ impl Bvh {
     pub fn same_tree(&self, other: &Bvh) -> bool {
         self.root == other.root
             && self.nodes.len() == other.nodes.len()
-            && self.nodes.iter().zip(&other.nodes).all(|(a, b)| a.same_bits(b))
+            && self
+                .nodes
+                .iter()
+                .zip(&other.nodes)
+                .all(|(a, b)| a.same_bits(b))
     }
 
     /// Number of items given to the build.

@@ -421,7 +421,11 @@ impl TriangleBvh {
         self.root == other.root
             && self.nodes.len() == other.nodes.len()
             && self.blocks.len() == other.blocks.len()
-            && self.nodes.iter().zip(&other.nodes).all(|(a, b)| a.same_bits(b))
+            && self
+                .nodes
+                .iter()
+                .zip(&other.nodes)
+                .all(|(a, b)| a.same_bits(b))
             && (self.blocks.iter().zip(&other.blocks)).all(|(a, b)| block_bits(a) == block_bits(b))
     }
 
