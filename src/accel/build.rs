@@ -624,7 +624,7 @@ fn build_seq(
 /// The top of the wide tree, built in parallel: nodes whose children were built by
 /// separate tasks, down to pieces built on one thread.
 enum Top {
-    Node(Node, Vec<Top>),
+    Node(Box<Node>, Vec<Top>),
     Piece(Piece, u32),
 }
 
@@ -669,7 +669,7 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
         .into_par_iter()
         .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, p))
         .collect();
-    Top::Node(node, kids)
+    Top::Node(Box::new(node), kids)
 }
 
 /// Appends the tree `t` to `nodes` / `leaves` in depth-first pre-order; returns its
@@ -696,7 +696,7 @@ fn assemble(t: Top, nodes: &mut Vec<Node>, leaves: &mut Vec<(u32, u32)>) -> u32 
         }
         Top::Node(node, kids) => {
             let idx = nodes.len();
-            nodes.push(node);
+            nodes.push(*node);
             for (k, kid) in kids.into_iter().enumerate() {
                 let r = assemble(kid, nodes, leaves);
                 set_child(&mut nodes[idx], k, r);
