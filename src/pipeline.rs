@@ -546,10 +546,18 @@ pub fn scene_summary(path: &Path, scene: &Scene) -> String {
     let triangles: usize = scene.meshes.iter().map(|m| m.triangles.len()).sum();
     let mut out = String::new();
     let _ = writeln!(out, "{}: ok", path.display());
-    let _ = writeln!(out, "  entities:  {}", world.len());
+    let entities = world.query::<&scene::EntityIndex>().iter().count();
+    let _ = writeln!(out, "  entities:  {entities}");
     let _ = writeln!(out, "  shapes:    {}", list(&shapes));
     let _ = writeln!(out, "  lights:    {}", list(&lights));
-    let _ = writeln!(out, "  materials: {}", scene.materials.len());
+    // Materials: the named ones and the shapes' own (each a `Material`), and the MTL ones.
+    let materials = world.query::<&scene::Material>().iter().count()
+        + scene
+            .meshes
+            .iter()
+            .map(|m| m.materials.len())
+            .sum::<usize>();
+    let _ = writeln!(out, "  materials: {materials}");
     let _ = writeln!(
         out,
         "  meshes:    {} file(s), {triangles} triangles",

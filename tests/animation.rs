@@ -292,15 +292,24 @@ fn animating_a_named_material_leaves_its_other_users_alone() {
     let mut scene = feny::scene::load_str("m.ron".as_ref(), src.to_string()).expect("loads");
     feny::anim::animate_scene(&mut scene, 1.0);
     let mut diffuse = BTreeMap::new();
-    for (name, id) in scene
+    for (entity, name) in scene
         .world
-        .query::<(&feny::scene::Name, &feny::scene::MaterialId)>()
+        .query::<(hecs::Entity, &feny::scene::Name)>()
         .iter()
     {
-        diffuse.insert(name.0.clone(), scene.materials[id.0 as usize].diffuse);
+        let material = feny::scene::material_of(&scene.world, entity).expect("a material");
+        diffuse.insert(name.0.clone(), material.diffuse);
     }
     assert_eq!(diffuse["a"], Vec3::splat(0.5));
     assert_eq!(diffuse["b"], Vec3::new(0.8, 0.1, 0.1));
+    // The named material itself is untouched: "a" animates a copy of its own.
+    let named: Vec<(String, Vec3)> = scene
+        .world
+        .query::<(&feny::scene::MaterialName, &feny::scene::Material)>()
+        .iter()
+        .map(|(n, m)| (n.0.clone(), m.diffuse))
+        .collect();
+    assert_eq!(named, [("red".to_string(), Vec3::new(0.8, 0.1, 0.1))]);
 }
 
 #[test]
@@ -325,7 +334,17 @@ fn animate_is_a_pure_function_of_time() {
         v
     };
     assert_eq!(transforms(&a), transforms(&b));
-    assert_eq!(a.materials, b.materials);
+    let materials = |s: &feny::scene::Scene| {
+        let mut v: Vec<(u32, feny::scene::Material)> = s
+            .world
+            .query::<(&feny::scene::EntityIndex, &feny::scene::Material)>()
+            .iter()
+            .map(|(i, m)| (i.0, *m))
+            .collect();
+        v.sort_by_key(|x| x.0);
+        v
+    };
+    assert_eq!(materials(&a), materials(&b));
 }
 
 // ---------------------------------------------------------------------------------------------

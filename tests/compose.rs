@@ -63,9 +63,7 @@ fn rows(scene: &Scene) -> Vec<Row> {
             entity.get::<&Name>().map(|n| n.0.clone()),
             shape,
             entity.get::<&Transform>().map(|t| *t),
-            entity
-                .get::<&feny::scene::MaterialId>()
-                .map(|m| scene.materials[m.0 as usize]),
+            feny::scene::material_of(&scene.world, entity.entity()),
             light,
         );
         out.push((index.0, row));

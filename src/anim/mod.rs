@@ -23,9 +23,7 @@ pub use crate::scene::animation::{
     Animation, CameraTracks, FrameRange, Interpolation, Key, LightTracks, MAX_FRAMES,
     MaterialTracks, Track, check_frame_count, frame_range, frame_time, track,
 };
-use crate::scene::{
-    Camera, DirectionalLight, Material, MaterialId, PointLight, Scene, SpotLight, Transform,
-};
+use crate::scene::{Camera, DirectionalLight, Material, PointLight, Scene, SpotLight, Transform};
 
 fn set<T: track::Value>(slot: &mut T, track: &Option<Track<T>>, time: f32) {
     if let Some(track) = track {
@@ -34,10 +32,10 @@ fn set<T: track::Value>(slot: &mut T, track: &Option<Track<T>>, time: f32) {
 }
 
 /// The per-frame system: writes every animated property's value at `time` (seconds) into the
-/// world's components, and animated materials into `materials` (each animated entity has its
-/// own material, see `scene::load`). Properties without a track are left alone, so applying it
-/// twice, or for frames in any order, gives the same world as applying it once.
-pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
+/// world's components (an entity with material tracks has a `Material` of its own, see
+/// `scene::load`). Properties without a track are left alone, so applying it twice, or for
+/// frames in any order, gives the same world as applying it once.
+pub fn animate(world: &mut hecs::World, time: f32) {
     for (anim, transform, (point, directional, spot), camera, material) in world.query_mut::<(
         &Animation,
         Option<&mut Transform>,
@@ -47,7 +45,7 @@ pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
             Option<&mut SpotLight>,
         ),
         Option<&mut Camera>,
-        Option<&MaterialId>,
+        Option<&mut Material>,
     )>() {
         if let Some(t) = transform {
             set(&mut t.translation, &anim.translation, time);
@@ -74,9 +72,7 @@ pub fn animate(world: &mut hecs::World, materials: &mut [Material], time: f32) {
             set(&mut c.fov, &tracks.fov, time);
             c.fov = c.fov.clamp(1e-3, 179.999);
         }
-        if let (Some(tracks), Some(id)) = (&anim.material, material)
-            && let Some(m) = materials.get_mut(id.0 as usize)
-        {
+        if let (Some(tracks), Some(m)) = (&anim.material, material) {
             let unit = |v: Vec3| v.clamp(Vec3::ZERO, Vec3::ONE);
             set(&mut m.ambient, &tracks.ambient, time);
             set(&mut m.diffuse, &tracks.diffuse, time);
@@ -178,7 +174,7 @@ pub fn check_camera(world: &hecs::World) -> Result<(), String> {
 
 /// [`animate`] on a loaded scene.
 pub fn animate_scene(scene: &mut Scene, time: f32) {
-    animate(&mut scene.world, &mut scene.materials, time);
+    animate(&mut scene.world, time);
 }
 
 /// Whether any entity of the world has an [`Animation`].

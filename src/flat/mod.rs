@@ -8,14 +8,16 @@
 pub mod camera;
 pub mod lights;
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use glam::{Affine3A, Mat3A, Vec3};
 
 use crate::accel::{Aabb, Bvh, TriangleBvh};
 use crate::scene::{
-    Camera, Cuboid, DirectionalLight, EntityIndex, Material, MaterialId, Mesh, MeshAsset, MeshId,
-    Name, Plane, PointLight, Scene, Settings, Sphere, SpotLight, Transform, Triangle,
+    Camera, Cuboid, DirectionalLight, EntityIndex, Material, MaterialName, Mesh, MeshAsset, MeshId,
+    Name, Plane, PointLight, Scene, Settings, SharedMaterial, Sphere, SpotLight, Transform,
+    Triangle,
 };
 pub use camera::PinholeCamera;
 pub use lights::Lights;
@@ -36,12 +38,82 @@ pub struct MeshAccel {
 
 /// Builds the bottom-level structure of each mesh (in parallel inside the BVH builder).
 pub fn build_meshes(scene: &Scene) -> Vec<Arc<MeshAccel>> {
+    // The mesh files' materials sit in the flat material array as `MaterialTable` lays it out.
+    let table = MaterialTable::new(scene);
     scene
         .meshes
         .iter()
-        .zip(&scene.mesh_material_base)
-        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &scene.materials)))
+        .zip(&table.mesh_bases)
+        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &table.materials)))
         .collect()
+}
+
+/// The flat material array of a scene, and which entity's material is where in it.
+///
+/// The layout is a pure function of the world's structure (which entities have which material
+/// components), not of the materials' values, so an animation frame keeps every index: the
+/// scene's named materials by name, then each mesh file's MTL materials by `MeshId`, then
+/// each shape entity's own (inline) material in file order, then the default material.
+/// A named material is one entry however many shapes share it.
+struct MaterialTable {
+    /// The materials, the default one last.
+    materials: Vec<Material>,
+    /// The index of the `Material` of each entity that has one (material entities and shape
+    /// entities with their own).
+    slots: HashMap<hecs::Entity, u32>,
+    /// For each mesh file, the index of its first MTL material.
+    mesh_bases: Vec<u32>,
+}
+
+impl MaterialTable {
+    fn new(scene: &Scene) -> MaterialTable {
+        let world = &scene.world;
+        let mut materials = Vec::new();
+        let mut slots = HashMap::new();
+        let mut add = |materials: &mut Vec<Material>, entity: Option<hecs::Entity>, m: Material| {
+            if let Some(e) = entity {
+                slots.insert(e, materials.len() as u32);
+            }
+            materials.push(m);
+        };
+
+        // The named materials, by name.
+        let mut named: Vec<(String, hecs::Entity, Material)> = world
+            .query::<(hecs::Entity, &MaterialName, &Material)>()
+            .iter()
+            .map(|(e, n, m)| (n.0.clone(), e, *m))
+            .collect();
+        named.sort_by(|a, b| a.0.cmp(&b.0));
+        for (_, entity, m) in named {
+            add(&mut materials, Some(entity), m);
+        }
+
+        // Each mesh file's own materials.
+        let mut mesh_bases = Vec::with_capacity(scene.meshes.len());
+        for asset in &scene.meshes {
+            mesh_bases.push(materials.len() as u32);
+            for &m in &asset.materials {
+                add(&mut materials, None, m);
+            }
+        }
+
+        // Each shape entity's own material, in file order; then the default.
+        let mut own: Vec<(u32, hecs::Entity, Material)> = world
+            .query::<(hecs::Entity, &EntityIndex, &Material)>()
+            .iter()
+            .map(|(e, i, m)| (i.0, e, *m))
+            .collect();
+        own.sort_by_key(|o| o.0);
+        for (_, entity, m) in own {
+            add(&mut materials, Some(entity), m);
+        }
+        add(&mut materials, None, Material::default());
+        MaterialTable {
+            materials,
+            slots,
+            mesh_bases,
+        }
+    }
 }
 
 fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> MeshAccel {
@@ -149,7 +221,7 @@ impl FlatScene {
     /// The system that flattens the world. `meshes` comes from [`build_meshes`] on the same
     /// scene; `settings` may differ from the file's (command-line overrides).
     pub fn extract(scene: &Scene, meshes: &[Arc<MeshAccel>], settings: Settings) -> FlatScene {
-        extract_with_entities(scene, meshes, settings).0
+        extract_with_entities(scene, meshes, settings).flat
     }
 
     /// The number of term slots: background, emission, global ambient, then per light its
@@ -159,56 +231,41 @@ impl FlatScene {
     }
 }
 
-/// [`FlatScene::extract`], also returning the entity of each object (same order as
-/// `objects`), for [`IncrementalExtract`] to find them again.
+/// A flat scene with what [`IncrementalExtract`] needs to find its parts' entities again.
+struct Extracted {
+    flat: FlatScene,
+    /// The entity of each object, in the order of `flat.objects`.
+    entities: Vec<hecs::Entity>,
+    /// The index in `flat.materials` of each entity's own `Material`.
+    material_slots: HashMap<hecs::Entity, u32>,
+}
+
+/// [`FlatScene::extract`], also returning the entities of the objects and materials.
 fn extract_with_entities(
     scene: &Scene,
     meshes: &[Arc<MeshAccel>],
     settings: Settings,
-) -> (FlatScene, Vec<hecs::Entity>) {
+) -> Extracted {
     let world = &scene.world;
 
-    // Copy the materials, with the default material last.
-    let mut materials = scene.materials.clone();
-    materials.push(Material::default());
-    let default_material = (materials.len() - 1) as u32;
+    // Lay out the materials: each named one once, however many shapes share it.
+    let MaterialTable {
+        materials, slots, ..
+    } = MaterialTable::new(scene);
 
     // Flatten each shape entity into an object, kind by kind, then put them in file order so
     // that ids and output never depend on archetype order.
-    let mut shapes: Vec<(u32, hecs::Entity, Object)> = Vec::new();
-    let mut flatten = |found: Vec<(hecs::Entity, Object)>| {
-        shapes.extend(found.into_iter().map(|(e, o)| (o.id, e, o)));
+    let inputs = ObjectInputs {
+        materials: &materials,
+        material_slots: &slots,
+        meshes,
     };
-    flatten(flatten_kind::<Sphere>(
-        world,
-        &materials,
-        meshes,
-        default_material,
-    ));
-    flatten(flatten_kind::<Plane>(
-        world,
-        &materials,
-        meshes,
-        default_material,
-    ));
-    flatten(flatten_kind::<Cuboid>(
-        world,
-        &materials,
-        meshes,
-        default_material,
-    ));
-    flatten(flatten_kind::<Triangle>(
-        world,
-        &materials,
-        meshes,
-        default_material,
-    ));
-    flatten(flatten_kind::<Mesh>(
-        world,
-        &materials,
-        meshes,
-        default_material,
-    ));
+    let mut shapes: Vec<(u32, hecs::Entity, Object)> = Vec::new();
+    shapes.extend(flatten_kind::<Sphere>(world, &inputs));
+    shapes.extend(flatten_kind::<Plane>(world, &inputs));
+    shapes.extend(flatten_kind::<Cuboid>(world, &inputs));
+    shapes.extend(flatten_kind::<Triangle>(world, &inputs));
+    shapes.extend(flatten_kind::<Mesh>(world, &inputs));
     shapes.sort_by_key(|(i, _, _)| *i);
 
     // Put the bounded objects first (the top-level BVH indexes them), the infinite planes after.
@@ -240,7 +297,11 @@ fn extract_with_entities(
         tlas,
         meshes: meshes.to_vec(),
     };
-    (flat, entities)
+    Extracted {
+        flat,
+        entities,
+        material_slots: slots,
+    }
 }
 
 /// A shape component: what it becomes in object space.
@@ -295,33 +356,28 @@ type ShapeQuery<'a, K> = (
     &'a EntityIndex,
     &'a K,
     Option<&'a Transform>,
-    Option<&'a MaterialId>,
+    Option<&'a SharedMaterial>,
     Option<&'a MeshId>,
 );
 
-/// Every entity with a `K` shape, as objects placed in the world (in archetype order).
+/// What flattening a shape entity reads besides its components.
+struct ObjectInputs<'a> {
+    /// The flat materials, the default one last.
+    materials: &'a [Material],
+    /// The index in `materials` of each entity's own `Material`.
+    material_slots: &'a HashMap<hecs::Entity, u32>,
+    meshes: &'a [Arc<MeshAccel>],
+}
+
+/// Every entity with a `K` shape, as (file position, entity, object placed in the world).
 fn flatten_kind<K: ShapeKind>(
     world: &hecs::World,
-    materials: &[Material],
-    meshes: &[Arc<MeshAccel>],
-    default_material: u32,
-) -> Vec<(hecs::Entity, Object)> {
+    inputs: &ObjectInputs,
+) -> Vec<(u32, hecs::Entity, Object)> {
     world
         .query::<(hecs::Entity, ShapeQuery<K>)>()
         .iter()
-        .map(|(entity, (index, shape, transform, material, mesh))| {
-            let shape = shape.object_shape(mesh);
-            let object = flatten_object(
-                index,
-                shape,
-                transform,
-                material,
-                materials,
-                meshes,
-                default_material,
-            );
-            (entity, object)
-        })
+        .map(|(entity, parts)| (parts.0.0, entity, flatten_object(entity, parts, inputs)))
         .collect()
 }
 
@@ -329,39 +385,31 @@ fn flatten_kind<K: ShapeKind>(
 fn flatten_one<K: ShapeKind>(
     world: &hecs::World,
     entity: hecs::Entity,
-    materials: &[Material],
-    meshes: &[Arc<MeshAccel>],
-    default_material: u32,
+    inputs: &ObjectInputs,
 ) -> Option<Object> {
     let mut query = world.query_one::<ShapeQuery<K>>(entity);
-    let (index, shape, transform, material, mesh) = query.get().ok()?;
-    let shape = shape.object_shape(mesh);
-    Some(flatten_object(
-        index,
-        shape,
-        transform,
-        material,
-        materials,
-        meshes,
-        default_material,
-    ))
+    let parts = query.get().ok()?;
+    Some(flatten_object(entity, parts, inputs))
 }
 
-/// One shape entity as an object placed in the world. `materials` ends with the default one.
-fn flatten_object(
-    index: &EntityIndex,
-    shape: ObjectShape,
-    transform: Option<&Transform>,
-    material: Option<&MaterialId>,
-    materials: &[Material],
-    meshes: &[Arc<MeshAccel>],
-    default_material: u32,
+/// One shape entity as an object placed in the world.
+fn flatten_object<K: ShapeKind>(
+    entity: hecs::Entity,
+    (index, shape, transform, shared, mesh): ShapeQuery<K>,
+    inputs: &ObjectInputs,
 ) -> Object {
     let to_world = transform.map_or(Affine3A::IDENTITY, Transform::matrix);
-    let material = match (material, &shape) {
-        (Some(m), _) => m.0,
+    let shape = shape.object_shape(mesh);
+    // Its own material, else the one it shares, else the mesh's own (per triangle) or the
+    // default.
+    let own = inputs.material_slots.get(&entity);
+    let material = match (
+        own.or_else(|| shared.and_then(|s| inputs.material_slots.get(&s.0))),
+        &shape,
+    ) {
+        (Some(&m), _) => m,
         (None, ObjectShape::Mesh { .. }) => u32::MAX,
-        (None, _) => default_material,
+        (None, _) => (inputs.materials.len() - 1) as u32,
     };
     let mut object = Object {
         shape,
@@ -373,7 +421,7 @@ fn flatten_object(
         identity: to_world == Affine3A::IDENTITY,
         opaque: true,
     };
-    object.opaque = is_opaque(&object, materials, meshes);
+    object.opaque = is_opaque(&object, inputs.materials, inputs.meshes);
     object
 }
 
@@ -388,8 +436,9 @@ fn is_opaque(object: &Object, materials: &[Material], meshes: &[Arc<MeshAccel>])
 
 /// A [`FlatScene`] kept up to date across the frames of an animation: each
 /// [`update`](IncrementalExtract::update) re-extracts only the objects whose `Transform`
-/// changed (hecs change detection) and refits the top-level BVH over their new boxes, instead
-/// of flattening the whole world and rebuilding the tree.
+/// changed and the materials whose `Material` changed (hecs change detection), and refits the
+/// top-level BVH over the moved objects' new boxes, instead of flattening the whole world and
+/// rebuilding the tree.
 ///
 /// The objects, lights, camera and materials are exactly those [`FlatScene::extract`] gives.
 /// The top-level tree is not: a refit tree keeps the leaves of the tree it was built as under
@@ -403,10 +452,13 @@ pub struct IncrementalExtract {
     flat: FlatScene,
     /// The entity of each object of `flat.objects`, and the object of each entity.
     entities: Vec<hecs::Entity>,
-    slots: std::collections::HashMap<hecs::Entity, usize>,
+    slots: HashMap<hecs::Entity, usize>,
+    /// The index in `flat.materials` of each entity's own `Material`.
+    material_slots: HashMap<hecs::Entity, u32>,
     /// World boxes of the bounded objects, as the top-level BVH was last fitted to.
     boxes: Vec<Aabb>,
     transforms: hecs::ChangeTracker<Transform>,
+    materials: hecs::ChangeTracker<Material>,
     /// The surface area of the tree's root when it was built.
     built_area: f32,
 }
@@ -416,6 +468,8 @@ pub struct IncrementalExtract {
 pub struct UpdateStats {
     /// Objects re-extracted because their Transform changed.
     pub moved: usize,
+    /// Materials copied again because their `Material` changed.
+    pub materials: usize,
     /// Whether the top-level BVH was refitted.
     pub refitted: bool,
     /// Whether it was rebuilt (the world's structure changed, or refitting had degraded it).
@@ -427,32 +481,33 @@ impl IncrementalExtract {
     /// built, before a refit becomes a rebuild.
     pub const REBUILD_GROWTH: f32 = 2.0;
 
-    /// Flattens the world as it is now, and starts watching its Transforms.
+    /// Flattens the world as it is now, and starts watching its Transforms and Materials.
     pub fn new(scene: &mut Scene, meshes: &[Arc<MeshAccel>], settings: Settings) -> Self {
-        let (flat, entities) = extract_with_entities(scene, meshes, settings);
+        let extracted = extract_with_entities(scene, meshes, settings);
         let mut transforms = hecs::ChangeTracker::new();
-        // The first look sees every Transform as added: that is the state just flattened.
+        let mut materials = hecs::ChangeTracker::new();
+        // The first look sees every component as added: that is the state just flattened.
         drop(transforms.track(&mut scene.world));
+        drop(materials.track(&mut scene.world));
         let mut extract = IncrementalExtract {
-            flat,
-            entities,
-            slots: std::collections::HashMap::new(),
+            flat: extracted.flat,
+            entities: Vec::new(),
+            slots: HashMap::new(),
+            material_slots: HashMap::new(),
             boxes: Vec::new(),
             transforms,
+            materials,
             built_area: 0.0,
         };
-        extract.index();
+        extract.index(extracted.entities, extracted.material_slots);
         extract
     }
 
-    /// After a full extraction: the entity lookup, the boxes and the tree's built size.
-    fn index(&mut self) {
-        self.slots = self
-            .entities
-            .iter()
-            .enumerate()
-            .map(|(i, &e)| (e, i))
-            .collect();
+    /// After a full extraction: the entity lookups, the boxes and the tree's built size.
+    fn index(&mut self, entities: Vec<hecs::Entity>, material_slots: HashMap<hecs::Entity, u32>) {
+        self.slots = entities.iter().enumerate().map(|(i, &e)| (e, i)).collect();
+        self.entities = entities;
+        self.material_slots = material_slots;
         let meshes = &self.flat.meshes;
         self.boxes = self.flat.objects[..self.flat.first_plane]
             .iter()
@@ -471,64 +526,64 @@ impl IncrementalExtract {
     pub fn update(&mut self, scene: &mut Scene) -> UpdateStats {
         let mut stats = UpdateStats::default();
 
-        // Find the entities whose Transform changed; a Transform added or removed changes the
-        // world's structure, which a full extraction handles.
+        // Find the entities whose Transform or Material changed; one added or removed changes
+        // the world's structure (and the material layout), which a full extraction handles.
         let mut changes = self.transforms.track(&mut scene.world);
-        let added = changes.added().len();
+        let mut structural = changes.added().len() > 0;
         let moved: Vec<hecs::Entity> = changes.changed().map(|(e, _, _)| e).collect();
-        let structural = added + changes.removed().len() > 0;
+        structural |= changes.removed().len() > 0;
+        drop(changes);
+        let mut changes = self.materials.track(&mut scene.world);
+        structural |= changes.added().len() > 0;
+        let edited: Vec<(hecs::Entity, Material)> =
+            changes.changed().map(|(e, _, m)| (e, *m)).collect();
+        structural |= changes.removed().len() > 0;
         drop(changes);
         if structural {
             let meshes = self.flat.meshes.clone();
-            let (flat, entities) = extract_with_entities(scene, &meshes, self.flat.settings);
-            self.flat = flat;
-            self.entities = entities;
-            self.index();
+            let extracted = extract_with_entities(scene, &meshes, self.flat.settings);
+            self.flat = extracted.flat;
+            self.index(extracted.entities, extracted.material_slots);
             stats.rebuilt = true;
             return stats;
         }
 
-        // Copy the materials the animation changed; the objects that use one may have
-        // changed opacity.
+        // Copy the materials that changed; the objects that use one may have changed opacity.
         let flat = &mut self.flat;
-        let mut changed_material = false;
-        for (slot, material) in flat.materials.iter_mut().zip(&scene.materials) {
-            if slot != material {
-                *slot = *material;
-                changed_material = true;
+        let mut changed_slots = Vec::with_capacity(edited.len());
+        for (entity, material) in edited {
+            if let Some(&slot) = self.material_slots.get(&entity) {
+                flat.materials[slot as usize] = material;
+                changed_slots.push(slot);
             }
         }
-        if changed_material {
+        stats.materials = changed_slots.len();
+        if !changed_slots.is_empty() {
             for object in &mut flat.objects {
-                object.opaque = is_opaque(object, &flat.materials, &flat.meshes);
+                if changed_slots.contains(&object.material) {
+                    object.opaque = is_opaque(object, &flat.materials, &flat.meshes);
+                }
             }
         }
 
         // Re-extract the objects that moved, and their world boxes.
-        let default_material = (flat.materials.len() - 1) as u32;
+        let inputs = ObjectInputs {
+            materials: &flat.materials,
+            material_slots: &self.material_slots,
+            meshes: &flat.meshes,
+        };
         for entity in moved {
             let Some(&slot) = self.slots.get(&entity) else {
                 continue; // a light or the camera: extracted below
             };
             // The kind cannot change between frames: query the one the object was made from.
             let world = &scene.world;
-            let (materials, meshes) = (&flat.materials, &flat.meshes);
             let refreshed = match flat.objects[slot].shape {
-                ObjectShape::Sphere { .. } => {
-                    flatten_one::<Sphere>(world, entity, materials, meshes, default_material)
-                }
-                ObjectShape::Plane { .. } => {
-                    flatten_one::<Plane>(world, entity, materials, meshes, default_material)
-                }
-                ObjectShape::Cuboid { .. } => {
-                    flatten_one::<Cuboid>(world, entity, materials, meshes, default_material)
-                }
-                ObjectShape::Triangle { .. } => {
-                    flatten_one::<Triangle>(world, entity, materials, meshes, default_material)
-                }
-                ObjectShape::Mesh { .. } => {
-                    flatten_one::<Mesh>(world, entity, materials, meshes, default_material)
-                }
+                ObjectShape::Sphere { .. } => flatten_one::<Sphere>(world, entity, &inputs),
+                ObjectShape::Plane { .. } => flatten_one::<Plane>(world, entity, &inputs),
+                ObjectShape::Cuboid { .. } => flatten_one::<Cuboid>(world, entity, &inputs),
+                ObjectShape::Triangle { .. } => flatten_one::<Triangle>(world, entity, &inputs),
+                ObjectShape::Mesh { .. } => flatten_one::<Mesh>(world, entity, &inputs),
             };
             let Some(object) = refreshed else {
                 continue;

@@ -170,7 +170,9 @@ fn yes() -> bool {
 /// A surface in the lecture's empirical model, plus Whitted's ray-tracing weights.
 ///
 /// `Material(diffuse: (0.8, 0.1, 0.1), shininess: 64)` inline, or `Material("red")` naming an
-/// entry of the scene's `materials`.
+/// entry of the scene's `materials`. In the world it is a component of a shape entity (inline)
+/// or of a material entity (named, with a [`MaterialName`]; shapes point at it with
+/// [`SharedMaterial`]).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Material {
@@ -272,9 +274,16 @@ impl<'de> Deserialize<'de> for MaterialRef {
     }
 }
 
-/// The index of an entity's resolved material in `Scene::materials` (a world component).
+/// `Material("red")` on a shape, resolved (a world component): the shape uses the material
+/// entity of the scene's `materials` entry, shared by every shape that names it. A shape with
+/// an inline material has a [`Material`] component of its own instead.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct MaterialId(pub u32);
+pub struct SharedMaterial(pub hecs::Entity);
+
+/// The name of a material entity: its key in the scene's `materials` (a world component; the
+/// entity also has the [`Material`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MaterialName(pub String);
 
 /// The three RGB intensities every light emits, as the lecture has them.
 #[derive(Debug, Clone, Copy, PartialEq)]

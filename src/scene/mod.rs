@@ -58,6 +58,16 @@ pub fn light_counts(world: &hecs::World) -> [(&'static str, usize); 3] {
     ]
 }
 
+/// The material a shape entity uses: its own `Material`, or the material entity its
+/// [`SharedMaterial`] points at (`None`: the default, or a mesh's MTL materials).
+pub fn material_of(world: &hecs::World, entity: hecs::Entity) -> Option<Material> {
+    if let Ok(own) = world.get::<&Material>(entity) {
+        return Some(*own);
+    }
+    let shared = *world.get::<&SharedMaterial>(entity).ok()?;
+    world.get::<&Material>(shared.0).ok().map(|m| *m)
+}
+
 /// A loaded scene: the world plus what is shared between its entities.
 pub struct Scene {
     /// The scene file.
@@ -68,12 +78,8 @@ pub struct Scene {
     pub settings: Settings,
     /// `I_ga`.
     pub global_ambient: Vec3,
-    /// Every material: the scene's named ones, inline ones, then those of mesh files.
-    pub materials: Vec<Material>,
     /// Each mesh file once, shared by the entities that use it.
     pub meshes: Vec<MeshAsset>,
-    /// For each mesh, the offset of its file's materials in `materials`.
-    pub mesh_material_base: Vec<u32>,
     /// The entities.
     pub world: hecs::World,
     /// Every scene file the scene was read from: the scene file, then each included file.
@@ -114,20 +120,26 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
     // Parse the file and its includes; expand prefabs and repetitions into plain entities.
     let composed = compose::compose(path, source)?;
 
-    // Spawn one entity per entry, resolving material names and loading each mesh once.
+    // Spawn one material entity per named material, in name order, for shapes to share.
     let file = &composed.root;
-    let mut spawner = Spawner::new(&composed.sources, file);
     let mut world = hecs::World::new();
+    let named_materials = file
+        .materials
+        .iter()
+        .map(|(name, m)| {
+            let entity = world.spawn((*m, MaterialName(name.clone())));
+            (name.clone(), entity, *m)
+        })
+        .collect();
+
+    // Spawn one entity per entry, resolving material names and loading each mesh once.
+    let mut spawner = Spawner::new(&composed.sources, named_materials);
     for (index, entry) in composed.entities.iter().enumerate() {
         let mut entity = spawner.entity(index, entry)?;
         world.spawn(entity.build());
     }
     let Spawner {
-        cameras,
-        materials,
-        meshes,
-        mesh_material_base,
-        ..
+        cameras, meshes, ..
     } = spawner;
     // Check what only the whole scene can show: a camera, and settings that can be rendered.
     let sources = composed.sources.iter().map(|s| s.path.clone()).collect();
@@ -154,9 +166,7 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         path: path.to_path_buf(),
         settings: file.settings,
         global_ambient: file.ambient,
-        materials,
         meshes,
-        mesh_material_base,
         world,
         source,
         sources,
@@ -170,10 +180,9 @@ struct Spawner<'a> {
     path: &'a Path,
     source: &'a str,
     chain: &'a [String],
-    material_names: Vec<String>,
-    materials: Vec<Material>,
+    /// The scene's named materials in name order: name, material entity, value.
+    named_materials: Vec<(String, hecs::Entity, Material)>,
     meshes: Vec<MeshAsset>,
-    mesh_material_base: Vec<u32>,
     mesh_ids: HashMap<PathBuf, u32>,
     cameras: usize,
     /// Light names seen so far, with the entity that has each ("entity 3").
@@ -181,16 +190,17 @@ struct Spawner<'a> {
 }
 
 impl<'a> Spawner<'a> {
-    fn new(sources: &'a [compose::Source], file: &SceneFile) -> Spawner<'a> {
+    fn new(
+        sources: &'a [compose::Source],
+        named_materials: Vec<(String, hecs::Entity, Material)>,
+    ) -> Spawner<'a> {
         Spawner {
             sources,
             path: &sources[0].path,
             source: &sources[0].text,
             chain: &sources[0].included_from,
-            material_names: file.materials.keys().cloned().collect(),
-            materials: file.materials.values().copied().collect(),
+            named_materials,
             meshes: Vec::new(),
-            mesh_material_base: Vec::new(),
             mesh_ids: HashMap::new(),
             cameras: 0,
             light_names: HashMap::new(),
@@ -238,6 +248,8 @@ impl<'a> Spawner<'a> {
         let mut light: Option<&'static str> = None;
         let mut has_camera = false;
         let mut has_material = false;
+        // A named material, added once the Animation is known (an animated one is copied).
+        let mut shared: Option<(hecs::Entity, Material)> = None;
         let mut has_transform = false;
         let mut has_name = false;
         let mut name: Option<(String, std::ops::Range<usize>, usize)> = None;
@@ -315,15 +327,12 @@ impl<'a> Spawner<'a> {
                     duplicate(has_material, "Material")?;
                     has_material = true;
                     material_span = (span.clone(), origin.source);
-                    let id = match m {
+                    match m {
                         MaterialRef::Inline(m) => {
-                            self.materials.push(*m);
-                            self.material_names.push(String::new());
-                            self.materials.len() - 1
+                            b.add(*m);
                         }
-                        MaterialRef::Named(name) => self.named_material(name)?,
-                    };
-                    b.add(MaterialId(id as u32));
+                        MaterialRef::Named(name) => shared = Some(self.named_material(name)?),
+                    }
                 }
                 Component::PointLight(_)
                 | Component::DirectionalLight(_)
@@ -397,9 +406,20 @@ impl<'a> Spawner<'a> {
         }
         // Check the entity as a whole: what its Animation animates, unique light names, no
         // Material without a shape.
-        if let Some((a, span, source)) = animation {
-            self.at(source);
-            self.animation(&mut b, a, span)?;
+        if let Some((a, span, source)) = &animation {
+            self.at(*source);
+            self.animation(&mut b, a, span.clone(), has_material)?;
+        }
+        if let Some((entity, value)) = shared {
+            let animated = animation
+                .as_ref()
+                .is_some_and(|(a, ..)| a.material.is_some());
+            if animated {
+                // Its own copy, so that animating it leaves the other users of the material be.
+                b.add(value);
+            } else {
+                b.add(SharedMaterial(entity));
+            }
         }
         if let (Some(_), Some((n, span, source))) = (light, &name) {
             self.at(*source);
@@ -430,13 +450,13 @@ impl<'a> Spawner<'a> {
     }
 
     /// Checks that an entity's Animation animates only components the entity has (located at
-    /// the offending field), adds a Transform for transform tracks, and gives an entity with
-    /// material tracks its own copy of its material.
+    /// the offending field), and adds a Transform for transform tracks.
     fn animation(
         &mut self,
         b: &mut hecs::EntityBuilder,
         a: &crate::scene::animation::Animation,
         span: std::ops::Range<usize>,
+        has_material: bool,
     ) -> Result<()> {
         let source = self.source;
         let field = |from: usize, word: &str| -> std::ops::Range<usize> {
@@ -509,30 +529,20 @@ impl<'a> Spawner<'a> {
                 "put the Animation on the camera's entity",
             ));
         }
-        if a.material.is_some() {
-            let Some(id) = b.get::<&MaterialId>().copied() else {
-                return Err(missing(
-                    field(span.start, "material"),
-                    "material",
-                    "add a Material to the entity (a mesh's own MTL materials cannot be animated)",
-                ));
-            };
-            // Its own copy, so that animating it leaves the other users of a named material be.
-            let own = self.materials[id.0 as usize];
-            self.materials.push(own);
-            self.material_names.push(String::new());
-            b.add(MaterialId((self.materials.len() - 1) as u32));
+        if a.material.is_some() && !has_material {
+            return Err(missing(
+                field(span.start, "material"),
+                "material",
+                "add a Material to the entity (a mesh's own MTL materials cannot be animated)",
+            ));
         }
         Ok(())
     }
 
-    fn named_material(&self, name: &str) -> Result<usize> {
-        if let Some(i) = self
-            .material_names
-            .iter()
-            .position(|n| !n.is_empty() && n == name)
-        {
-            return Ok(i);
+    /// The material entity of the scene's `materials` entry `name`, and its value.
+    fn named_material(&self, name: &str) -> Result<(hecs::Entity, Material)> {
+        if let Some((_, entity, value)) = self.named_materials.iter().find(|(n, ..)| n == name) {
+            return Ok((*entity, *value));
         }
         let quoted = format!("\"{name}\"");
         let at = self
@@ -542,10 +552,9 @@ impl<'a> Spawner<'a> {
             .find(|&i| self.source[..i].trim_end().ends_with("Material("))
             .map_or(0..0, |i| i..i + quoted.len());
         let known: Vec<&str> = self
-            .material_names
+            .named_materials
             .iter()
-            .filter(|n| !n.is_empty())
-            .map(String::as_str)
+            .map(|(n, ..)| n.as_str())
             .collect();
         let help = match nearest(name, known.iter().copied()) {
             Some(n) => format!("did you mean \"{n}\"?"),
@@ -584,10 +593,6 @@ impl<'a> Spawner<'a> {
             asset.normals = None;
         }
         let id = self.meshes.len() as u32;
-        self.mesh_material_base.push(self.materials.len() as u32);
-        self.materials.extend(asset.materials.iter().copied());
-        self.material_names
-            .extend(asset.material_names.iter().map(|_| String::new()));
         self.meshes.push(asset);
         self.mesh_ids.insert(key, id);
         Ok(id)
