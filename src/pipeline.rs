@@ -129,6 +129,7 @@ pub fn render_still(
     anim::animate_scene(scene, time);
     anim::check_camera(&scene.world).map_err(|m| Error::Usage(format!("at --time {time}: {m}")))?;
     let settings = settings_with_overrides(scene, &request.overrides)?;
+    let format = film::output::ImageFormat::from_path(&request.output)?;
     film::atomic::check_writable(&request.output)?;
     if let Some(prefix) = &request.terms {
         film::atomic::check_writable(&prefix.with_extension("x.png"))?;
@@ -144,23 +145,52 @@ pub fn render_still(
     let setup = started.elapsed();
 
     // Size the film: only what the outputs read is kept for the whole frame
-    let spec = film_spec(
+    // (a float format reads the linear beauty: the sum of the term slots)
+    let mut spec = film_spec(
         &settings,
         request.terms.is_some(),
         request.aov.is_some(),
         None,
     );
+    spec.terms |= format.is_float();
     check_film_memory(&spec, 1, &settings, flat.lights.names.len(), request)?;
     let mut renderer = render::Renderer::new(request.render);
     let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
 
-    // Render, streaming the image into its staged file band by band
+    // Render, streaming a PNG into its staged file band by band (other formats are written
+    // whole: the encoded rows are kept for an 8-bit one, the film's beauty read for a float one)
     let mut outputs = film::atomic::OutputSet::new();
     let mut rendered = None;
     outputs.write(&request.output, |out| {
-        let stats = film::png_out::write_rows(out, settings.width, settings.height, |rows| {
-            renderer.render_streaming(&flat, &spec, &mut film, tick, settings.encoding, rows)
-        })?;
+        let (width, height) = (settings.width, settings.height);
+        let stats = if format == film::output::ImageFormat::Png {
+            film::png_out::write_rows(out, width, height, |rows| {
+                renderer.render_streaming(&flat, &spec, &mut film, tick, settings.encoding, rows)
+            })?
+        } else {
+            let mut rgb = Vec::new();
+            let keep_rows = !format.is_float();
+            let mut sink = |rows: &[u8]| {
+                if keep_rows {
+                    rgb.extend_from_slice(rows);
+                }
+                Ok(())
+            };
+            let stats = renderer.render_streaming(
+                &flat,
+                &spec,
+                &mut film,
+                tick,
+                settings.encoding,
+                &mut sink,
+            )?;
+            if keep_rows {
+                film::output::write_rgb8(out, format, width, height, &rgb)?;
+            } else {
+                film::output::write_linear(out, format, width, height, &film.beauty())?;
+            }
+            stats
+        };
         rendered = Some(stats);
         Ok(())
     })?;
@@ -358,18 +388,24 @@ fn check_film_memory(
     let film_bytes = films * spec.bytes(w, h, lights);
     // Writing: the EXR writer copies every channel once more; a term PNG is summed into one
     // linear buffer and encoded to 8 bits.
-    let writing = if request.aov.is_some() {
-        spec.bytes(w, h, lights) + 12 * pixels
-    } else if request.terms.is_some() {
-        15 * pixels
-    } else {
-        0
-    };
+    // A whole (non-PNG) image is held while it is encoded.
+    let image = film::output::ImageFormat::from_path(&request.output)
+        .map_or(0, |f| f.buffer_bytes_per_pixel() * pixels);
+    let writing = image
+        + if request.aov.is_some() {
+            spec.bytes(w, h, lights) + 12 * pixels
+        } else if request.terms.is_some() {
+            15 * pixels
+        } else {
+            0
+        };
     let needed = film_bytes + writing;
     let option = if request.aov.is_some() {
         "--aov"
     } else if request.terms.is_some() {
         "--terms"
+    } else if image > 0 {
+        "writing a whole (non-PNG) image"
     } else {
         "the frame sequence"
     };

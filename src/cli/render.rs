@@ -26,7 +26,8 @@ enum ModeArg {
 pub struct RenderArgs {
     /// The scene file (RON).
     scene: PathBuf,
-    /// The output image (PNG).
+    /// The output image; its extension picks the format: .png (8-bit, streamed), .jpg/.jpeg,
+    /// .bmp, .tga (8-bit), .exr, .hdr (linear float beauty).
     #[arg(short, long)]
     output: PathBuf,
     /// Image width in pixels (overrides the scene's settings).
@@ -125,6 +126,15 @@ fn check_args(args: &RenderArgs) -> Result<()> {
         return Err(Error::Usage(format!(
             "--threads {}: at most {MAX_THREADS} worker threads (this machine has {cores} cores; 0 uses them all)",
             args.threads
+        )));
+    }
+    let format = film::output::ImageFormat::from_path(&args.output)?;
+    let sequence =
+        args.frames.is_some() || args.shard.is_some() || feny::frames::is_pattern(&args.output);
+    if sequence && format != film::output::ImageFormat::Png {
+        return Err(Error::Usage(format!(
+            "-o {}: a frame sequence is written as PNG frames; use a `.png` pattern such as `-o out/frame_####.png`",
+            args.output.display()
         )));
     }
     let to_stdout = film::atomic::destination(&args.output)? == film::atomic::Destination::Stdout;

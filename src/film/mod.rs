@@ -11,6 +11,7 @@
 
 pub mod atomic;
 pub mod exr;
+pub mod output;
 pub mod png_out;
 
 use glam::Vec3;

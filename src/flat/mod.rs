@@ -7,10 +7,11 @@
 
 pub mod camera;
 pub mod lights;
+pub mod texture;
 
 use std::sync::Arc;
 
-use glam::{Affine3A, Mat3A, Vec3};
+use glam::{Affine3A, Mat3A, Vec2, Vec3};
 
 use crate::accel::{Aabb, Bvh, TriangleBvh};
 use crate::scene::{
@@ -32,19 +33,31 @@ pub struct MeshAccel {
     pub triangle_materials: Vec<u32>,
     /// Whether every material of the mesh is opaque (it then blocks shadow rays).
     pub opaque: bool,
+    /// Per-corner texture coordinates, if the file had them.
+    pub uvs: Option<Vec<[Vec2; 3]>>,
+    /// Whether some triangle's material has a map that can cut it out (its hits are then
+    /// filtered, see `flat::texture`).
+    pub cuts_out: bool,
 }
 
 /// Builds the bottom-level structure of each mesh (in parallel inside the BVH builder).
 pub fn build_meshes(scene: &Scene) -> Vec<Arc<MeshAccel>> {
+    // (which maps can cut out does not depend on the encoding)
+    let textures = texture::FlatTextures::new(&scene.textures, scene.settings.encoding);
     scene
         .meshes
         .iter()
         .zip(&scene.mesh_material_base)
-        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &scene.materials)))
+        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &scene.materials, &textures)))
         .collect()
 }
 
-fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> MeshAccel {
+fn mesh_accel(
+    asset: &MeshAsset,
+    material_base: u32,
+    materials: &[Material],
+    textures: &texture::FlatTextures,
+) -> MeshAccel {
     let triangle_materials: Vec<u32> = asset
         .triangle_materials
         .iter()
@@ -59,7 +72,13 @@ fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> 
     let opaque = triangle_materials
         .iter()
         .all(|&m| m == u32::MAX || materials[m as usize].transparency == Vec3::ZERO);
+    let cuts_out = asset.uvs.is_some()
+        && triangle_materials
+            .iter()
+            .any(|&m| m != u32::MAX && textures.may_cut_out(&materials[m as usize]));
     MeshAccel {
+        uvs: asset.uvs.clone(),
+        cuts_out,
         bvh: TriangleBvh::build(&asset.triangles),
         triangles: asset.triangles.clone(),
         normals: asset.normals.clone(),
@@ -120,6 +139,8 @@ pub struct Object {
     pub identity: bool,
     /// Whether it blocks shadow rays (opaque material).
     pub opaque: bool,
+    /// Whether its hits pass through a cut-out map (meshes and triangles; see `flat::texture`).
+    pub cuts_out: bool,
 }
 
 /// Everything a frame needs, flat.
@@ -143,6 +164,8 @@ pub struct FlatScene {
     pub meshes: Vec<Arc<MeshAccel>>,
     /// Lights, one array per type.
     pub lights: Lights,
+    /// The materials' textures, decoded for the settings' encoding.
+    pub textures: texture::FlatTextures,
 }
 
 impl FlatScene {
@@ -153,6 +176,7 @@ impl FlatScene {
         let mut materials = scene.materials.clone();
         materials.push(Material::default());
         let default_material = (materials.len() - 1) as u32;
+        let textures = texture::FlatTextures::new(&scene.textures, settings.encoding);
 
         // Objects, in file order so ids and output never depend on archetype order.
         let mut shapes: Vec<(u32, Object)> = Vec::new();
@@ -193,7 +217,17 @@ impl FlatScene {
                 (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].opaque,
                 (m, _) => materials[m as usize].transparency == Vec3::ZERO,
             };
+            let cuts_out = match (material, &object_shape) {
+                (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].cuts_out,
+                (m, ObjectShape::Mesh { mesh }) => {
+                    meshes[*mesh as usize].uvs.is_some()
+                        && textures.may_cut_out(&materials[m as usize])
+                }
+                (m, ObjectShape::Triangle { .. }) => textures.may_cut_out(&materials[m as usize]),
+                _ => false,
+            };
             let object = Object {
+                cuts_out,
                 shape: object_shape,
                 to_world,
                 to_object: to_world.inverse(),
@@ -225,6 +259,7 @@ impl FlatScene {
             first_plane,
             tlas,
             meshes: meshes.to_vec(),
+            textures,
         }
     }
 

@@ -8,6 +8,7 @@
 use glam::{Affine3A, EulerRot, Quat, Vec3};
 use serde::Deserialize;
 
+use super::texture::TextureSlot;
 use super::validate;
 
 fn one() -> f32 {
@@ -202,6 +203,21 @@ pub struct Material {
         deserialize_with = "validate::index_of_refraction"
     )]
     pub ior: f32,
+    /// A texture giving `k_a` per point (it replaces `ambient` there): `"file.png"` or
+    /// `Texture(file: "file.png", scale: (1, 1), offset: (0, 0), wrap: Repeat)`. Default none.
+    #[serde(default)]
+    pub ambient_map: TextureSlot,
+    /// A texture giving `k_d` per point (it replaces `diffuse` there; its alpha, if any,
+    /// cuts the surface out). Default none.
+    #[serde(default)]
+    pub diffuse_map: TextureSlot,
+    /// A texture giving `k_s` per point (it replaces `specular` there). Default none.
+    #[serde(default)]
+    pub specular_map: TextureSlot,
+    /// A texture whose alpha (or, for an opaque image, red channel) below 0.5 cuts the surface
+    /// out: rays of every kind pass there. Default none.
+    #[serde(default)]
+    pub alpha_map: TextureSlot,
 }
 
 fn default_ambient() -> Vec3 {
@@ -228,6 +244,10 @@ impl Default for Material {
             reflectivity: Vec3::ZERO,
             transparency: Vec3::ZERO,
             ior: default_ior(),
+            ambient_map: TextureSlot::NONE,
+            diffuse_map: TextureSlot::NONE,
+            specular_map: TextureSlot::NONE,
+            alpha_map: TextureSlot::NONE,
         }
     }
 }

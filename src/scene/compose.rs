@@ -682,6 +682,8 @@ impl Composer {
         if text.starts_with('\u{feff}') {
             text.drain(..'\u{feff}'.len_utf8());
         }
+        // Texture maps parsed now are named by this file (its index once pushed below).
+        super::texture::set_request_source(self.sources.len());
         let parsed = super::ron_options().from_str::<IncludedFile>(&text);
         let file = match parsed {
             Ok(f) => f,

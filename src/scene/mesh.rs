@@ -4,9 +4,10 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
-use glam::Vec3;
+use glam::{Vec2, Vec3};
 
 use super::components::Material;
+use super::texture::{TextureBinding, TextureSlot, TextureStore, Wrap};
 use crate::error::{Diagnostic, Error, Result};
 
 /// A loaded triangle mesh in its own (object) space, shared by every entity that uses the file.
@@ -18,6 +19,8 @@ pub struct MeshAsset {
     pub triangles: Vec<[Vec3; 3]>,
     /// Per-corner vertex normals (unit length), where the file has them for every triangle.
     pub normals: Option<Vec<[Vec3; 3]>>,
+    /// Per-corner texture coordinates (`vt u v`), where the file has them for every triangle.
+    pub uvs: Option<Vec<[Vec2; 3]>>,
     /// Per triangle, an index into `materials` (`u32::MAX`: the file gave none).
     pub triangle_materials: Vec<u32>,
     /// The file's MTL materials mapped onto the lecture's model.
@@ -34,8 +37,15 @@ pub const MAX_MESH_BYTES: u64 = 512 << 20;
 /// The largest MTL file feny reads (bytes): materials are a few lines each.
 pub const MAX_MTL_BYTES: u64 = 16 << 20;
 
-/// Reads an OBJ file (or `.obj.gz`) with its MTL library.
+/// Reads an OBJ file (or `.obj.gz`) with its MTL library, reading its textures into a store
+/// of its own (see [`load_obj_with`]).
 pub fn load_obj(path: &Path) -> Result<MeshAsset> {
+    load_obj_with(path, &mut TextureStore::default())
+}
+
+/// Reads an OBJ file (or `.obj.gz`) with its MTL library; the textures its materials name
+/// (`map_Ka`, `map_Kd`, `map_Ks`, `map_d`) go into `textures`, each file once.
+pub fn load_obj_with(path: &Path, textures: &mut TextureStore) -> Result<MeshAsset> {
     let bytes = crate::error::read_input_file(path, "mesh file", MAX_MESH_BYTES)?;
     let bytes = if path.extension().is_some_and(|e| e == "gz") {
         let mut out = Vec::new();
@@ -57,11 +67,17 @@ pub fn load_obj(path: &Path) -> Result<MeshAsset> {
         bytes
     };
     let text = crate::error::utf8_text(path, bytes, "mesh file")?;
-    parse_obj(path, &text)
+    parse_obj_with(path, &text, textures)
 }
 
-/// Parses OBJ text; `path` locates the MTL files and names the file in errors.
+/// Parses OBJ text; `path` locates the MTL files and names the file in errors. Textures go
+/// into a store of its own.
 pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
+    parse_obj_with(path, text, &mut TextureStore::default())
+}
+
+/// Parses OBJ text, reading the textures its materials name into `textures`.
+pub fn parse_obj_with(path: &Path, text: &str, textures: &mut TextureStore) -> Result<MeshAsset> {
     // First our own pass over every line tobj parses, mirroring its rules: tobj reports
     // malformed lines without a line number (and accepts NaN coordinates), so we find those
     // here with their line and column. After this pass tobj cannot fail on the OBJ text.
@@ -85,13 +101,20 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
     // An MTL file that is missing is not fatal (the scene's default material is used); one
     // that is malformed, too large or not a regular file is, with its location.
     let mtl_error: std::cell::RefCell<Option<Error>> = std::cell::RefCell::new(None);
+    // Each MTL library read, with its text and how many materials it gave, in order: their
+    // texture names are relative to it, and their errors point into it.
+    let libraries: std::cell::RefCell<Vec<(PathBuf, String, usize)>> = Default::default();
     let loaded = tobj::load_obj_buf(&mut text.as_bytes(), &options, |mtl| {
         let file = base.join(mtl);
         if mtl_error.borrow().is_some() || !file.exists() {
             return Err(tobj::LoadError::OpenFileFailed);
         }
         match load_mtl(&file) {
-            Ok(result) => result,
+            Ok((mtl_text, result)) => {
+                let count = result.as_ref().map_or(0, |(m, _)| m.len());
+                libraries.borrow_mut().push((file, mtl_text, count));
+                result
+            }
             Err(e) => {
                 *mtl_error.borrow_mut() = Some(at_mtllib(path, text, &mtl.to_string_lossy(), e));
                 Err(tobj::LoadError::MaterialParseError)
@@ -113,8 +136,21 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
         material_names: materials.iter().map(|m| m.name.clone()).collect(),
         ..Default::default()
     };
+    // Texture maps, each relative to the MTL library that names it.
+    let libraries = libraries.into_inner();
+    let mut library_of = libraries
+        .iter()
+        .flat_map(|(file, mtl_text, count)| std::iter::repeat_n((file, mtl_text), *count));
+    for (material, m) in asset.materials.iter_mut().zip(&materials) {
+        let Some((file, mtl_text)) = library_of.next() else {
+            break;
+        };
+        bind_mtl_maps(file, mtl_text, m, material, textures)?;
+    }
     let mut normals: Vec<[Vec3; 3]> = Vec::new();
+    let mut uvs: Vec<[Vec2; 3]> = Vec::new();
     let mut all_have_normals = true;
+    let mut all_have_uvs = true;
     for model in &models {
         let mesh = &model.mesh;
         let position = |i: u32| {
@@ -128,6 +164,9 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
         let has_normals =
             !mesh.normals.is_empty() && mesh.normal_indices.len() == mesh.indices.len();
         all_have_normals &= has_normals;
+        let has_uvs =
+            !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len();
+        all_have_uvs &= has_uvs;
         let material = mesh
             .material_id
             .filter(|&m| m < asset.materials.len())
@@ -152,12 +191,87 @@ pub fn parse_obj(path: &Path, text: &str) -> Result<MeshAsset> {
                 };
                 normals.push([n(0), n(1), n(2)]);
             }
+            if has_uvs {
+                let uv = |k: usize| {
+                    let i = mesh.texcoord_indices[f * 3 + k] as usize * 2;
+                    Vec2::new(mesh.texcoords[i], mesh.texcoords[i + 1])
+                };
+                uvs.push([uv(0), uv(1), uv(2)]);
+            }
         }
     }
     if all_have_normals && !asset.triangles.is_empty() {
         asset.normals = Some(normals);
     }
+    if all_have_uvs && !asset.triangles.is_empty() {
+        asset.uvs = Some(uvs);
+    }
     Ok(asset)
+}
+
+/// Reads the texture maps of one MTL material (`map_Ka`, `map_Kd`, `map_Ks`, `map_d`), names
+/// relative to its library `file`, into `textures`, and sets the material's slots. A texture
+/// that cannot be read is an error at the MTL line naming it.
+fn bind_mtl_maps(
+    file: &Path,
+    mtl_text: &str,
+    m: &tobj::Material,
+    material: &mut Material,
+    textures: &mut TextureStore,
+) -> Result<()> {
+    let base = file.parent().unwrap_or(Path::new("."));
+    let maps: [(&str, &Option<String>, &mut TextureSlot); 4] = [
+        ("map_Ka", &m.ambient_texture, &mut material.ambient_map),
+        ("map_Kd", &m.diffuse_texture, &mut material.diffuse_map),
+        ("map_Ks", &m.specular_texture, &mut material.specular_map),
+        ("map_d", &m.dissolve_texture, &mut material.alpha_map),
+    ];
+    for (keyword, name, slot) in maps {
+        let Some(name) = name.as_deref().map(str::trim).filter(|n| !n.is_empty()) else {
+            continue;
+        };
+        let path = base.join(name);
+        let image = textures.image(&path).map_err(|reason| {
+            let span = map_line_span(mtl_text, &m.name, keyword, name);
+            located(
+                file,
+                mtl_text,
+                span,
+                format!("texture `{}`: {reason}", path.display()),
+                "this texture",
+            )
+        })?;
+        *slot = textures.bind(TextureBinding {
+            image,
+            scale: Vec2::ONE,
+            offset: Vec2::ZERO,
+            wrap: Wrap::Repeat,
+        });
+    }
+    Ok(())
+}
+
+/// The byte range of the file name on the `keyword name` line of material `material` in an
+/// MTL text (the whole text's start if not found).
+fn map_line_span(text: &str, material: &str, keyword: &str, name: &str) -> std::ops::Range<usize> {
+    let mut offset = 0;
+    let mut in_material = false;
+    for line in text.split_inclusive('\n') {
+        let mut tokens = line.split_whitespace();
+        match tokens.next() {
+            Some("newmtl") => {
+                in_material = line.split_once("newmtl").is_some_and(|(_, n)| n.trim() == material);
+            }
+            Some(k) if in_material && k.eq_ignore_ascii_case(keyword) => {
+                if let Some(at) = line.find(name) {
+                    return offset + at..offset + at + name.len();
+                }
+            }
+            _ => {}
+        }
+        offset += line.len();
+    }
+    0..0
 }
 
 /// The lecture's material from an MTL entry: Ka, Kd, Ks, Ns, Ke, d/Tr, Ni.
@@ -198,6 +312,7 @@ fn mtl_to_material(m: &tobj::Material) -> Material {
             .optical_density
             .filter(|n| n.is_finite() && *n > 0.0)
             .unwrap_or(defaults.ior),
+        ..defaults
     }
 }
 
@@ -503,10 +618,11 @@ fn check_corner(
 
 /// Reads and parses an MTL file, after checking every line tobj parses (it panics on a colour
 /// with fewer than three numbers, and reports other problems without a line).
-fn load_mtl(path: &Path) -> Result<tobj::MTLLoadResult> {
+fn load_mtl(path: &Path) -> Result<(String, tobj::MTLLoadResult)> {
     let bytes = crate::error::read_input_file(path, "MTL file", MAX_MTL_BYTES)?;
     let text = crate::error::utf8_text(path, bytes, "MTL file")?;
-    parse_mtl(path, &text)
+    let result = parse_mtl(path, &text)?;
+    Ok((text, result))
 }
 
 /// Parses MTL text (checked line by line first); `path` names it in errors. The inner result

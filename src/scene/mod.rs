@@ -11,6 +11,7 @@ mod diagnose;
 pub mod file;
 pub(crate) mod locate;
 pub mod mesh;
+pub mod texture;
 pub(crate) mod validate;
 
 use std::collections::HashMap;
@@ -55,6 +56,8 @@ pub struct Scene {
     pub world: hecs::World,
     /// Every scene file the scene was read from: the scene file, then each included file.
     pub sources: Vec<PathBuf>,
+    /// Every texture the materials use, each file read once.
+    pub textures: texture::TextureStore,
 }
 
 /// The largest scene file feny reads (bytes): scene files describe, meshes hold geometry.
@@ -88,9 +91,23 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
     if source.starts_with('\u{feff}') {
         source.drain(..'\u{feff}'.len_utf8());
     }
+    texture::begin_requests();
     let composed = compose::compose(path, source)?;
+    // The scene's own maps first, so a material's slot is its binding (see `texture`).
+    let mut textures = texture::TextureStore::default();
+    let texture_sources: Vec<texture::SourceText> = composed
+        .sources
+        .iter()
+        .map(|s| texture::SourceText {
+            path: &s.path,
+            text: &s.text,
+            included_from: &s.included_from,
+        })
+        .collect();
+    texture::resolve_requests(&texture::take_requests(), &texture_sources, &mut textures)?;
     let file = &composed.root;
     let mut spawner = Spawner::new(&composed.sources, file);
+    spawner.textures = textures;
     let mut world = hecs::World::new();
     for (index, entry) in composed.entities.iter().enumerate() {
         let mut entity = spawner.entity(index, entry)?;
@@ -101,6 +118,7 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         materials,
         meshes,
         mesh_material_base,
+        textures,
         ..
     } = spawner;
     let sources = composed.sources.iter().map(|s| s.path.clone()).collect();
@@ -133,6 +151,7 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         world,
         source,
         sources,
+        textures,
     })
 }
 
@@ -151,6 +170,8 @@ struct Spawner<'a> {
     cameras: usize,
     /// Light names seen so far, with the entity that has each ("entity 3").
     light_names: HashMap<String, String>,
+    /// Textures of the scene's materials and of its meshes' MTL files.
+    textures: texture::TextureStore,
 }
 
 impl<'a> Spawner<'a> {
@@ -167,6 +188,7 @@ impl<'a> Spawner<'a> {
             mesh_ids: HashMap::new(),
             cameras: 0,
             light_names: HashMap::new(),
+            textures: texture::TextureStore::default(),
         }
     }
 
@@ -554,7 +576,7 @@ impl<'a> Spawner<'a> {
                 .with_help("the path is relative to the scene file's folder")
                 .into());
         }
-        let mut asset = mesh::load_obj(&file)?;
+        let mut asset = mesh::load_obj_with(&file, &mut self.textures)?;
         if !m.smooth {
             asset.normals = None;
         }

@@ -227,9 +227,26 @@ pub fn surface_at(scene: &FlatScene, ray: &Ray, hit: &SceneHit) -> Surface {
         },
         geometric_normal,
         entering,
-        material: scene.materials[material_index as usize],
+        material: textured(scene, object, hit, local, material_index),
         error,
     }
+}
+
+/// The hit's material, with its texture maps (if any) looked up at the hit.
+#[inline]
+fn textured(
+    scene: &FlatScene,
+    object: &crate::flat::Object,
+    hit: &SceneHit,
+    local: Vec3,
+    material_index: u32,
+) -> Material {
+    let material = &scene.materials[material_index as usize];
+    if scene.textures.is_empty() {
+        return *material;
+    }
+    let uv = crate::flat::texture::surface_uv(scene, object, hit.prim, hit.u, hit.v, local);
+    scene.textures.apply(material, uv)
 }
 
 /// A point moved off the surface by its error bound, to the side of `direction`.

@@ -11,6 +11,7 @@ use glam::Vec3;
 use wide::f32x8;
 
 use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
+use crate::flat::texture::keeps_hit;
 use crate::flat::{FlatScene, Object, ObjectShape};
 use shapes::{Hits8, Rays8};
 
@@ -83,21 +84,24 @@ pub fn intersect_object(scene: &FlatScene, index: u32, ray: &Ray) -> Option<Scen
         ObjectShape::Plane { normal, offset } => analytic(shapes::plane(&local, normal, offset)),
         ObjectShape::Cuboid { half } => analytic(shapes::cuboid(&local, half)),
         ObjectShape::Triangle { corners } => {
-            intersect_triangle(&local, corners[0], corners[1], corners[2]).map(|(t, u, v)| {
-                SceneHit {
+            intersect_triangle(&local, corners[0], corners[1], corners[2])
+                .filter(|&(_, u, v)| !object.cuts_out || keeps_hit(scene, object, 0, u, v))
+                .map(|(t, u, v)| SceneHit {
                     t,
                     object: index,
                     prim: 0,
                     u,
                     v,
-                }
-            })
+                })
         }
         ObjectShape::Mesh { mesh } => {
-            scene.meshes[mesh as usize]
-                .bvh
-                .intersect(&local)
-                .map(|h| SceneHit {
+            let bvh = &scene.meshes[mesh as usize].bvh;
+            let found = if object.cuts_out {
+                bvh.intersect_filtered(&local, |p, u, v| keeps_hit(scene, object, p, u, v))
+            } else {
+                bvh.intersect(&local)
+            };
+            found.map(|h| SceneHit {
                     t: h.t,
                     object: index,
                     prim: h.prim,
@@ -116,6 +120,11 @@ fn occludes(scene: &FlatScene, index: u32, ray: &Ray) -> bool {
         return false;
     }
     match object.shape {
+        ObjectShape::Mesh { mesh } if object.cuts_out => scene.meshes[mesh as usize]
+            .bvh
+            .occluded_filtered(&to_object(object, ray), |p, u, v| {
+                keeps_hit(scene, object, p, u, v)
+            }),
         ObjectShape::Mesh { mesh } => scene.meshes[mesh as usize]
             .bvh
             .occluded(&to_object(object, ray)),
@@ -354,9 +363,14 @@ pub fn intersect_packet_as(
                     }
                 }
                 let mut found = HitPacket::default();
-                scene.meshes[mesh as usize]
-                    .bvh
-                    .intersect_packet(&local, &mut found);
+                let bvh = &scene.meshes[mesh as usize].bvh;
+                if object.cuts_out {
+                    bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
+                        keeps_hit(scene, object, p, u, v)
+                    });
+                } else {
+                    bvh.intersect_packet(&local, &mut found);
+                }
                 for l in 0..PACKET_LANES {
                     if lanes & (1 << l) != 0
                         && found.prim[l] != u32::MAX

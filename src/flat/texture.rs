@@ -1,0 +1,350 @@
+//! Texture lookups at render time: texture coordinates of a hit, bilinear filtering with the
+//! binding's wrap mode, texel values to coefficients, and cut-outs.
+//!
+//! **Texel values to `k`.** A texel's 8-bit value `t` becomes a coefficient the way the scene's
+//! `encoding` turns coefficients back into 8 bits, so that a fully lit texture shows its own
+//! values: with `Direct`, `k = t / 255`; with `Srgb`, `k` is the sRGB decoding of `t / 255`.
+//! Filtering happens after decoding (on coefficients, which are linear). Alpha is always
+//! `t / 255`.
+//!
+//! **Texture coordinates** (before the binding's `scale` and `offset`; `v` points up the image):
+//! - mesh: the OBJ file's `vt` per corner, interpolated;
+//! - triangle: `a` → (0, 0), `b` → (1, 0), `c` → (0, 1);
+//! - sphere: `u = 0.5 + atan2(x, z) / 2π` (the image's middle faces +z), `v = 0.5 + asin(y / r) / π`;
+//! - plane: object-space position on two axes in the plane, one texture tile per scene unit: for
+//!   the normal `(0, 1, 0)`, `u = x`, `v = −z`;
+//! - cuboid: each face shows the whole image, upright seen from outside (top and bottom faces:
+//!   `u` along x).
+
+use std::sync::Arc;
+
+use glam::{Vec2, Vec3, Vec4};
+
+use super::{FlatScene, Object, ObjectShape};
+use crate::scene::texture::{TextureBinding, TextureImage, TextureSlot, TextureStore, Wrap};
+use crate::scene::{Encoding, Material};
+
+/// Alpha below this cuts a surface out.
+pub const CUTOUT_ALPHA: f32 = 0.5;
+
+/// The textures of a flat scene, with the decoding of its encoding.
+#[derive(Debug, Clone)]
+pub struct FlatTextures {
+    images: Vec<Arc<TextureImage>>,
+    bindings: Vec<TextureBinding>,
+    /// 8-bit texel value → coefficient.
+    decode: [f32; 256],
+}
+
+impl Default for FlatTextures {
+    fn default() -> Self {
+        FlatTextures::new(&TextureStore::default(), Encoding::Direct)
+    }
+}
+
+/// The sRGB transfer curve, inverted: encoded value in [0, 1] → linear.
+pub fn srgb_to_linear(c: f32) -> f32 {
+    if c <= 0.040_45 {
+        c / 12.92
+    } else {
+        ((c + 0.055) / 1.055).powf(2.4)
+    }
+}
+
+impl FlatTextures {
+    /// The scene's textures, decoded for `encoding`.
+    pub fn new(store: &TextureStore, encoding: Encoding) -> FlatTextures {
+        let mut decode = [0.0; 256];
+        for (t, d) in decode.iter_mut().enumerate() {
+            let c = t as f32 / 255.0;
+            *d = match encoding {
+                Encoding::Direct => c,
+                Encoding::Srgb => srgb_to_linear(c),
+            };
+        }
+        FlatTextures {
+            images: store.images.clone(),
+            bindings: store.bindings.clone(),
+            decode,
+        }
+    }
+
+    /// Whether no material has a texture.
+    pub fn is_empty(&self) -> bool {
+        self.bindings.is_empty()
+    }
+
+    /// The bilinearly filtered value of a slot at `uv`: RGB as coefficients, alpha in [0, 1].
+    /// `None` when the slot has no texture.
+    pub fn sample(&self, slot: TextureSlot, uv: Vec2) -> Option<Vec4> {
+        let binding = self.bindings.get(slot.get()?)?;
+        let image = self.images.get(binding.image as usize)?;
+        Some(self.bilinear(image, binding, uv, true))
+    }
+
+    /// Bilinear filtering of `image` as `b` uses it; `decode`: RGB through the encoding's
+    /// decoding (coefficients), else raw `t / 255` (masks).
+    fn bilinear(&self, image: &TextureImage, b: &TextureBinding, uv: Vec2, decode: bool) -> Vec4 {
+        let uv = uv * b.scale + b.offset;
+        // Texel centres sit at half-integers; v = 1 is the image's top row.
+        let x = uv.x * image.width as f32 - 0.5;
+        let y = (1.0 - uv.y) * image.height as f32 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let texel = |xi: f32, yi: f32| -> Vec4 {
+            let i = wrap(xi, image.width, b.wrap);
+            let j = wrap(yi, image.height, b.wrap);
+            let t = image.texels[j * image.width as usize + i];
+            if decode {
+                Vec4::new(
+                    self.decode[t[0] as usize],
+                    self.decode[t[1] as usize],
+                    self.decode[t[2] as usize],
+                    f32::from(t[3]) / 255.0,
+                )
+            } else {
+                Vec4::from_array(t.map(f32::from)) / 255.0
+            }
+        };
+        let top = texel(x0, y0).lerp(texel(x0 + 1.0, y0), fx);
+        let bottom = texel(x0, y0 + 1.0).lerp(texel(x0 + 1.0, y0 + 1.0), fx);
+        top.lerp(bottom, fy)
+    }
+
+    /// The material at a point with texture coordinates `uv`: each mapped coefficient replaced
+    /// by its texture's value there.
+    pub fn apply(&self, material: &Material, uv: Vec2) -> Material {
+        let mut m = *material;
+        if let Some(t) = self.sample(material.ambient_map, uv) {
+            m.ambient = t.truncate();
+        }
+        if let Some(t) = self.sample(material.diffuse_map, uv) {
+            m.diffuse = t.truncate();
+        }
+        if let Some(t) = self.sample(material.specular_map, uv) {
+            m.specular = t.truncate();
+        }
+        m
+    }
+
+    /// Whether `material` is cut out at `uv`: its alpha map's alpha (the red channel of an
+    /// image without alpha) or, without an alpha map, its diffuse map's alpha is below
+    /// [`CUTOUT_ALPHA`].
+    pub fn cut_out(&self, material: &Material, uv: Vec2) -> bool {
+        let coverage = if let Some(slot) = material.alpha_map.get() {
+            let Some(b) = self.bindings.get(slot) else {
+                return false;
+            };
+            let image = &self.images[b.image as usize];
+            // A mask is not a colour: its values are read undecoded.
+            let t = self.bilinear(image, b, uv, false);
+            if image.has_alpha { t.w } else { t.x }
+        } else {
+            match self.sample(material.diffuse_map, uv) {
+                Some(t) => t.w,
+                None => return false,
+            }
+        };
+        coverage < CUTOUT_ALPHA
+    }
+
+    /// Whether `material` has a map that can cut it out.
+    pub fn may_cut_out(&self, material: &Material) -> bool {
+        material.alpha_map.get().is_some()
+            || material
+                .diffuse_map
+                .get()
+                .and_then(|s| self.bindings.get(s))
+                .is_some_and(|b| self.images[b.image as usize].cuts_out)
+    }
+}
+
+/// The material index of a hit on `object` (a mesh's triangle material unless the entity
+/// overrides it; the default material for none).
+fn material_index(scene: &FlatScene, object: &Object, prim: u32) -> usize {
+    let mut m = object.material;
+    if m == u32::MAX
+        && let ObjectShape::Mesh { mesh } = object.shape
+    {
+        m = scene.meshes[mesh as usize]
+            .triangle_materials
+            .get(prim as usize)
+            .copied()
+            .unwrap_or(u32::MAX);
+    }
+    if m == u32::MAX {
+        scene.materials.len() - 1
+    } else {
+        m as usize
+    }
+}
+
+/// Texture coordinates of a hit: triangle `prim` at barycentrics `(u, v)` for meshes and
+/// triangles, else from the object-space point `local`.
+pub fn surface_uv(scene: &FlatScene, object: &Object, prim: u32, u: f32, v: f32, local: Vec3) -> Vec2 {
+    match object.shape {
+        ObjectShape::Mesh { mesh } => scene.meshes[mesh as usize]
+            .uvs
+            .as_ref()
+            .and_then(|uvs| uvs.get(prim as usize))
+            .map_or(Vec2::ZERO, |corners| mesh_uv(corners, u, v)),
+        ref shape => shape_uv(shape, local, Vec2::new(u, v)),
+    }
+}
+
+/// The hit filter of a cut-out mesh or triangle: whether the hit of triangle `prim` at `(u, v)`
+/// counts (`false` where the material is cut out). Pure in its arguments, as the BVH needs.
+pub fn keeps_hit(scene: &FlatScene, object: &Object, prim: u32, u: f32, v: f32) -> bool {
+    let material = &scene.materials[material_index(scene, object, prim)];
+    let uv = surface_uv(scene, object, prim, u, v, Vec3::ZERO);
+    !scene.textures.cut_out(material, uv)
+}
+
+/// A texel index from a (floor'd) texel coordinate, by wrap mode.
+fn wrap(i: f32, size: u32, mode: Wrap) -> usize {
+    let n = size as f32;
+    let i = match mode {
+        Wrap::Repeat => i.rem_euclid(n),
+        Wrap::Clamp => i.clamp(0.0, n - 1.0),
+        Wrap::Mirror => {
+            let period = i.rem_euclid(2.0 * n);
+            if period < n { period } else { 2.0 * n - 1.0 - period }
+        }
+    };
+    // Huge coordinates lose their fraction in f32; the clamp keeps the index in range.
+    (i as usize).min(size as usize - 1)
+}
+
+/// Texture coordinates of an analytic shape at an object-space point; `barycentric` is the
+/// hit's `(u, v)` for triangles. Meshes use [`mesh_uv`].
+pub fn shape_uv(shape: &ObjectShape, local: Vec3, barycentric: Vec2) -> Vec2 {
+    match *shape {
+        ObjectShape::Sphere { radius } => {
+            let u = 0.5 + local.x.atan2(local.z) / std::f32::consts::TAU;
+            let v = 0.5 + (local.y / radius).clamp(-1.0, 1.0).asin() / std::f32::consts::PI;
+            Vec2::new(u, v)
+        }
+        ObjectShape::Plane { normal, .. } => {
+            let (s, t) = plane_axes(normal);
+            Vec2::new(local.dot(s), local.dot(t))
+        }
+        ObjectShape::Cuboid { half } => cuboid_uv(local, half),
+        ObjectShape::Triangle { .. } => barycentric,
+        ObjectShape::Mesh { .. } => Vec2::ZERO,
+    }
+}
+
+/// The two in-plane axes `(s, t)` of a plane with unit `normal`: for `(0, 1, 0)` they are
+/// `(1, 0, 0)` and `(0, 0, −1)`.
+pub fn plane_axes(normal: Vec3) -> (Vec3, Vec3) {
+    let s = if normal.y.abs() < 0.999 {
+        Vec3::Y.cross(normal).normalize()
+    } else {
+        Vec3::X
+    };
+    let t = normal.cross(s);
+    (s, t)
+}
+
+fn cuboid_uv(p: Vec3, half: Vec3) -> Vec2 {
+    let q = (p / half).abs();
+    // (u, v) in [-1, 1] on the face, upright seen from outside (top and bottom: u along x,
+    // v toward −z on the top, +z on the bottom).
+    let (u, v) = if q.x >= q.y && q.x >= q.z {
+        (-p.x.signum() * p.z / half.z, p.y / half.y)
+    } else if q.y >= q.z {
+        (p.x / half.x, -p.y.signum() * p.z / half.z)
+    } else {
+        (p.z.signum() * p.x / half.x, p.y / half.y)
+    };
+    Vec2::new(0.5 + 0.5 * u, 0.5 + 0.5 * v)
+}
+
+/// Texture coordinates on a mesh triangle from its corners' `vt`.
+pub fn mesh_uv(corners: &[Vec2; 3], u: f32, v: f32) -> Vec2 {
+    (1.0 - u - v) * corners[0] + u * corners[1] + v * corners[2]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn store_2x2(texels: [[u8; 4]; 4], wrap_mode: Wrap) -> (TextureStore, TextureSlot) {
+        let mut store = TextureStore::default();
+        store.images.push(Arc::new(TextureImage {
+            path: "t.png".into(),
+            width: 2,
+            height: 2,
+            texels: texels.to_vec(),
+            cuts_out: texels.iter().any(|t| t[3] < 128),
+            has_alpha: texels.iter().any(|t| t[3] < 255),
+        }));
+        let slot = store.bind(TextureBinding {
+            image: 0,
+            scale: Vec2::ONE,
+            offset: Vec2::ZERO,
+            wrap: wrap_mode,
+        });
+        (store, slot)
+    }
+
+    #[test]
+    fn texel_centres_read_their_texel_and_midpoints_average() {
+        let (store, slot) = store_2x2(
+            [[0, 0, 0, 255], [255, 0, 0, 255], [0, 255, 0, 255], [0, 0, 255, 255]],
+            Wrap::Clamp,
+        );
+        let t = FlatTextures::new(&store, Encoding::Direct);
+        // Top-left texel centre is (0.25, 0.75) in uv (v points up).
+        assert_eq!(t.sample(slot, Vec2::new(0.25, 0.75)), Some(Vec4::new(0., 0., 0., 1.)));
+        assert_eq!(t.sample(slot, Vec2::new(0.75, 0.75)), Some(Vec4::new(1., 0., 0., 1.)));
+        assert_eq!(t.sample(slot, Vec2::new(0.25, 0.25)), Some(Vec4::new(0., 1., 0., 1.)));
+        assert_eq!(t.sample(slot, Vec2::new(0.5, 0.5)), Some(Vec4::new(0.25, 0.25, 0.25, 1.)));
+    }
+
+    #[test]
+    fn srgb_scenes_decode_texels() {
+        let (store, slot) = store_2x2([[188, 188, 188, 255]; 4], Wrap::Repeat);
+        let t = FlatTextures::new(&store, Encoding::Srgb);
+        let k = t.sample(slot, Vec2::splat(0.3)).unwrap();
+        assert!((k.x - srgb_to_linear(188.0 / 255.0)).abs() < 1e-6);
+        // And the output encoding gives the texel back.
+        assert_eq!(crate::film::encode_channel(k.x, Encoding::Srgb), 188);
+    }
+
+    #[test]
+    fn wrap_modes() {
+        assert_eq!(wrap(-1.0, 4, Wrap::Repeat), 3);
+        assert_eq!(wrap(5.0, 4, Wrap::Repeat), 1);
+        assert_eq!(wrap(-1.0, 4, Wrap::Clamp), 0);
+        assert_eq!(wrap(9.0, 4, Wrap::Clamp), 3);
+        assert_eq!(wrap(4.0, 4, Wrap::Mirror), 3);
+        assert_eq!(wrap(5.0, 4, Wrap::Mirror), 2);
+        assert_eq!(wrap(-1.0, 4, Wrap::Mirror), 0);
+        assert_eq!(wrap(-2.0, 4, Wrap::Mirror), 1);
+        assert_eq!(wrap(1e30, 4, Wrap::Clamp), 3);
+    }
+
+    #[test]
+    fn shape_mappings() {
+        let sphere = ObjectShape::Sphere { radius: 2.0 };
+        let front = shape_uv(&sphere, Vec3::new(0.0, 0.0, 2.0), Vec2::ZERO);
+        assert!((front - Vec2::new(0.5, 0.5)).length() < 1e-6);
+        let top = shape_uv(&sphere, Vec3::new(0.0, 2.0, 0.0), Vec2::ZERO);
+        assert!((top.y - 1.0).abs() < 1e-6);
+        let plane = ObjectShape::Plane {
+            normal: Vec3::Y,
+            offset: 0.0,
+        };
+        assert_eq!(shape_uv(&plane, Vec3::new(2.0, 0.0, -3.0), Vec2::ZERO), Vec2::new(2.0, 3.0));
+        let cuboid = ObjectShape::Cuboid {
+            half: Vec3::new(1.0, 2.0, 1.0),
+        };
+        // Front face (+z): the top-right corner seen from +z is uv (1, 1).
+        let c = shape_uv(&cuboid, Vec3::new(1.0, 2.0, 1.0 + 1e-3), Vec2::ZERO);
+        assert!((c - Vec2::new(1.0, 1.0)).length() < 1e-3, "{c}");
+        // Right face (+x): seen from +x, −z is to the right.
+        let c = shape_uv(&cuboid, Vec3::new(1.0 + 1e-3, 0.0, -1.0), Vec2::ZERO);
+        assert!((c - Vec2::new(1.0, 0.5)).length() < 1e-3, "{c}");
+    }
+}
