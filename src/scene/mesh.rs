@@ -150,7 +150,7 @@ pub fn parse_obj_with(path: &Path, text: &str, textures: &mut TextureStore) -> R
     let mut normals: Vec<[Vec3; 3]> = Vec::new();
     let mut uvs: Vec<[Vec2; 3]> = Vec::new();
     let mut all_have_normals = true;
-    let mut all_have_uvs = true;
+    let mut any_has_uvs = false;
     for model in &models {
         let mesh = &model.mesh;
         let position = |i: u32| {
@@ -166,7 +166,7 @@ pub fn parse_obj_with(path: &Path, text: &str, textures: &mut TextureStore) -> R
         all_have_normals &= has_normals;
         let has_uvs =
             !mesh.texcoords.is_empty() && mesh.texcoord_indices.len() == mesh.indices.len();
-        all_have_uvs &= has_uvs;
+        any_has_uvs |= has_uvs;
         let material = mesh
             .material_id
             .filter(|&m| m < asset.materials.len())
@@ -191,19 +191,25 @@ pub fn parse_obj_with(path: &Path, text: &str, textures: &mut TextureStore) -> R
                 };
                 normals.push([n(0), n(1), n(2)]);
             }
-            if has_uvs {
-                let uv = |k: usize| {
-                    let i = mesh.texcoord_indices[f * 3 + k] as usize * 2;
-                    Vec2::new(mesh.texcoords[i], mesh.texcoords[i + 1])
-                };
-                uvs.push([uv(0), uv(1), uv(2)]);
-            }
+            // A triangle without `vt` (or with a non-finite one) reads its textures at (0, 0).
+            let uv = |k: usize| {
+                let i = has_uvs.then(|| mesh.texcoord_indices[f * 3 + k] as usize * 2);
+                i.and_then(|i| {
+                    Some(Vec2::new(
+                        *mesh.texcoords.get(i)?,
+                        *mesh.texcoords.get(i + 1)?,
+                    ))
+                })
+                .filter(|uv| uv.is_finite())
+                .unwrap_or(Vec2::ZERO)
+            };
+            uvs.push([uv(0), uv(1), uv(2)]);
         }
     }
     if all_have_normals && !asset.triangles.is_empty() {
         asset.normals = Some(normals);
     }
-    if all_have_uvs && !asset.triangles.is_empty() {
+    if any_has_uvs && !asset.triangles.is_empty() {
         asset.uvs = Some(uvs);
     }
     Ok(asset)
