@@ -336,8 +336,7 @@ mod tests {
         let t = FlatTextures::new(&store, Encoding::Srgb);
         let k = t.sample(slot, Vec2::splat(0.3)).unwrap();
         assert!((k.x - srgb_to_linear(188.0 / 255.0)).abs() < 1e-6);
-        // And the output encoding gives the texel back.
-        assert_eq!(crate::film::encode_channel(k.x, Encoding::Srgb), 188);
+        // (that the output encoding gives the texel back is checked in tests/textures.rs)
     }
 
     #[test]

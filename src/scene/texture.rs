@@ -148,7 +148,7 @@ pub fn read_image(path: &Path) -> std::result::Result<TextureImage, String> {
 /// Decodes image bytes (format from the content, else the extension) to 8-bit RGBA.
 pub fn decode_image(path: &Path, bytes: &[u8]) -> std::result::Result<TextureImage, String> {
     let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes));
-    if let Some(format) = image::ImageFormat::from_path(path).ok() {
+    if let Ok(format) = image::ImageFormat::from_path(path) {
         reader.set_format(format);
     }
     let mut reader = reader
