@@ -188,6 +188,8 @@ struct TileScratch {
     albedo: Vec<Vec3>,
     /// The camera hits of the packet being shaded.
     packet: shade::PacketShading,
+    /// The packets of reflected and refracted rays below them.
+    secondary: shade::SecondaryPackets,
     /// What this thread's tiles did in the current frame.
     stats: RenderStats,
 }
@@ -630,21 +632,46 @@ fn render_tile(
                     &mut tile.packet,
                     &mut tile.stats.rays,
                 );
-                for l in 0..PACKET_LANES {
+                let pixel = |l: usize| ((by + l as u32 / 4) * w + bx + l as u32 % 4) as usize;
+                let mut first = [shade::FirstHit::default(); PACKET_LANES];
+                if options.packets {
+                    let mut targets = shade::PacketTargets {
+                        terms: &mut tile.terms,
+                        split: &mut tile.split,
+                        slots,
+                        pixel: std::array::from_fn(pixel),
+                    };
+                    first = shade::shade_packet(
+                        scene,
+                        &tile.packet,
+                        active,
+                        &mut targets,
+                        &mut tile.secondary,
+                        top_level_packets,
+                        &mut tile.stats.rays,
+                    );
+                } else {
+                    for (l, first) in first.iter_mut().enumerate() {
+                        if active & (1 << l) != 0 {
+                            let p = pixel(l);
+                            *first = shade::shade_prepared(
+                                scene,
+                                &tile.packet,
+                                l,
+                                &mut tile.terms[p * slots..(p + 1) * slots],
+                                &mut tile.split[p],
+                                &mut tile.stats.rays,
+                            );
+                        }
+                    }
+                }
+                for (l, first) in first.iter().enumerate() {
                     if active & (1 << l) == 0 {
                         continue;
                     }
-                    let p = ((by + l as u32 / 4) * w + bx + l as u32 % 4) as usize;
-                    let first = shade::shade_prepared(
-                        scene,
-                        &tile.packet,
-                        l,
-                        &mut tile.terms[p * slots..(p + 1) * slots],
-                        &mut tile.split[p],
-                        &mut tile.stats.rays,
-                    );
+                    let p = pixel(l);
                     if k == 0 {
-                        tile.first[p] = first;
+                        tile.first[p] = *first;
                     }
                     tile.normal[p] += first.normal;
                     tile.albedo[p] += first.albedo;

@@ -442,7 +442,7 @@ pub fn prepare_packet(
 
 /// Shades lane `lane` of a prepared packet (a miss if the lane had no hit) like
 /// [`shade_sample`] (the same terms, in the same order), adding its terms to `slots` and
-/// returning its AOVs.
+/// returning its AOVs. Its reflected and refracted rays are traced one at a time.
 pub fn shade_prepared(
     scene: &FlatScene,
     prep: &PacketShading,
@@ -456,13 +456,29 @@ pub fn shade_prepared(
         split,
         counts,
     };
+    let first = add_prepared(scene, prep, lane, Vec3::ONE, Branch::Direct, &mut acc);
+    if let Some(surface) = prep.surfaces[lane].as_ref() {
+        follow_secondary(scene, surface, Vec3::ONE, 0, Branch::Direct, &mut acc);
+    }
+    first
+}
+
+/// Adds the local terms of lane `lane` of a prepared packet, weighted (the background on a
+/// miss), and returns the lane's AOVs (the defaults on a miss).
+fn add_prepared(
+    scene: &FlatScene,
+    prep: &PacketShading,
+    lane: usize,
+    weight: Vec3,
+    branch: Branch,
+    acc: &mut Accumulator,
+) -> FirstHit {
     let (Some((ray, hit)), Some(surface)) = (prep.rays[lane], prep.surfaces[lane].as_ref()) else {
-        acc.add(BACKGROUND, Branch::Direct, scene.settings.background);
+        acc.add(BACKGROUND, branch, weight * scene.settings.background);
         return FirstHit::default();
     };
     let first = first_hit(scene, &ray, &hit, surface);
-    let (weight, branch) = (Vec3::ONE, Branch::Direct);
-    add_surface_terms(scene, &surface.material, branch, weight, &mut acc);
+    add_surface_terms(scene, &surface.material, branch, weight, acc);
     let n = prep.lights;
     let terms = &prep.terms[lane * n..(lane + 1) * n];
     let lights = &scene.lights;
@@ -470,10 +486,185 @@ pub fn shade_prepared(
         .chain(lights.directional.iter().map(|l| l.slot))
         .chain(lights.spot.iter().map(|l| l.slot));
     for (slot, t) in slots.zip(terms) {
-        add_light(&mut acc, slot, branch, weight, t);
+        add_light(acc, slot, branch, weight, t);
     }
-    follow_secondary(scene, surface, weight, 0, branch, &mut acc);
     first
+}
+
+/// The pixels the lanes of a packet shade: the tile's term slots (`slots` per pixel) and path
+/// splits, and each lane's pixel in them.
+pub struct PacketTargets<'a> {
+    /// The tile's term slots, pixel-major.
+    pub terms: &'a mut [Vec3],
+    /// The tile's path splits.
+    pub split: &'a mut [PathSplit],
+    /// Slots per pixel.
+    pub slots: usize,
+    /// The pixel of each lane (meaningful for the active lanes).
+    pub pixel: [usize; 8],
+}
+
+impl PacketTargets<'_> {
+    /// The accumulator of lane `lane`'s pixel.
+    #[inline]
+    fn lane<'b>(&'b mut self, lane: usize, counts: &'b mut RayCounts) -> Accumulator<'b> {
+        let p = self.pixel[lane];
+        Accumulator {
+            slots: &mut self.terms[p * self.slots..(p + 1) * self.slots],
+            split: &mut self.split[p],
+            counts,
+        }
+    }
+}
+
+/// Fewer lanes than this wanting a reflected (or a refracted) ray at the same bounce trace
+/// those rays one at a time; at least this many trace them as one packet.
+pub const SECONDARY_PACKET_LANES: u32 = 4;
+
+/// The packets of secondary rays below the camera hits, one prepared packet per bounce depth;
+/// reused from packet to packet.
+#[derive(Default)]
+pub struct SecondaryPackets {
+    levels: Vec<PacketShading>,
+}
+
+/// Shades the active lanes of a prepared camera packet into their pixels like
+/// [`shade_prepared`] lane by lane (the same terms added to the same slots in the same order),
+/// but traces the reflected and refracted rays as packets where at least
+/// [`SECONDARY_PACKET_LANES`] lanes spawn one, shading their hits 8 at a time with shadow
+/// packets, down to the scene's depth. `top_level_packets` is [`trace::packets_pay`]. Returns
+/// the lanes' AOVs.
+pub fn shade_packet(
+    scene: &FlatScene,
+    prep: &PacketShading,
+    active: u8,
+    targets: &mut PacketTargets,
+    deeper: &mut SecondaryPackets,
+    top_level_packets: bool,
+    counts: &mut RayCounts,
+) -> [FirstHit; 8] {
+    let mut first = [FirstHit::default(); 8];
+    for (l, first) in first.iter_mut().enumerate() {
+        if active & (1 << l) != 0 {
+            let mut acc = targets.lane(l, counts);
+            *first = add_prepared(scene, prep, l, Vec3::ONE, Branch::Direct, &mut acc);
+        }
+    }
+    let levels = scene.settings.max_depth as usize;
+    if scene.settings.mode == Mode::Trace && levels > 0 {
+        if deeper.levels.len() < levels {
+            deeper.levels.resize_with(levels, PacketShading::default);
+        }
+        let paths = [(Vec3::ONE, Branch::Direct); 8];
+        follow_packet(
+            scene,
+            prep,
+            &paths,
+            0,
+            targets,
+            &mut deeper.levels[..levels],
+            top_level_packets,
+            counts,
+        );
+    }
+    first
+}
+
+/// One bounce of secondary rays for the lanes of a prepared packet at depth `depth`, each
+/// lane's path weight and first-bounce branch in `paths`: for every lane the refracted ray's
+/// whole subtree, then the reflected ray's, as [`follow_secondary`] does for one lane. `below`
+/// holds one prepared packet per remaining bounce.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the recursion carries the packet, its paths, the targets and the scratch"
+)]
+fn follow_packet(
+    scene: &FlatScene,
+    prep: &PacketShading,
+    paths: &[(Vec3, Branch); 8],
+    depth: u32,
+    targets: &mut PacketTargets,
+    below: &mut [PacketShading],
+    top_level_packets: bool,
+    counts: &mut RayCounts,
+) {
+    let Some((next, rest)) = below.split_first_mut() else {
+        return;
+    };
+    // Compute each lane's refracted and reflected rays and their path weights.
+    let mut refracted = [None::<(Ray, Vec3)>; 8];
+    let mut reflected = [None::<(Ray, Vec3)>; 8];
+    for l in 0..8 {
+        if let Some(surface) = prep.surfaces[l].as_ref() {
+            let (refract, reflect) = secondary_rays(surface, paths[l].0);
+            refracted[l] = refract;
+            reflected[l] = reflect;
+        }
+    }
+    let child_branch = |l: usize, b: Branch| if depth == 0 { b } else { paths[l].1 };
+    // Refraction first, then reflection, as in the single-ray recursion.
+    for (spawned, branch) in [
+        (&refracted, Branch::Refracted),
+        (&reflected, Branch::Reflected),
+    ] {
+        let lanes = (0..8).filter(|&l| spawned[l].is_some()).fold(0u8, |m, l| m | 1 << l);
+        if lanes == 0 {
+            continue;
+        }
+        if lanes.count_ones() < SECONDARY_PACKET_LANES {
+            // Too few to share a packet: one ray (and its whole subtree) at a time.
+            for l in 0..8 {
+                if let Some((ray, weight)) = spawned[l] {
+                    let mut acc = targets.lane(l, counts);
+                    radiance(scene, &ray, weight, depth + 1, child_branch(l, branch), &mut acc);
+                }
+            }
+            continue;
+        }
+        // Trace the lanes' rays as one packet and prepare their hits' shading.
+        let mut rays = [Ray {
+            origin: Vec3::ZERO,
+            dir: Vec3::Z,
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+        }; 8];
+        let mut packet = RayPacket::default();
+        let mut child_paths = [(Vec3::ZERO, Branch::Direct); 8];
+        for l in 0..8 {
+            if let Some((ray, weight)) = spawned[l] {
+                rays[l] = ray;
+                trace::set_lane(&mut packet, l, &ray);
+                child_paths[l] = (weight, child_branch(l, branch));
+            }
+        }
+        packet.active = lanes;
+        counts.secondary += u64::from(lanes.count_ones());
+        let mut hits = [None; 8];
+        timed(&mut counts.secondary_time, || {
+            trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets)
+        });
+        prepare_packet(scene, &rays, &hits, lanes, true, next, counts);
+        // Each lane's local terms at its hit (the background on a miss), then the next bounce.
+        for l in 0..8 {
+            if lanes & (1 << l) != 0 {
+                let (weight, branch) = child_paths[l];
+                let mut acc = targets.lane(l, counts);
+                add_prepared(scene, next, l, weight, branch, &mut acc);
+            }
+        }
+        if depth + 1 < scene.settings.max_depth {
+            follow_packet(
+                scene,
+                next,
+                &child_paths,
+                depth + 1,
+                targets,
+                rest,
+                top_level_packets,
+                counts,
+            );
+        }
+    }
 }
 
 /// Follows a secondary ray: shades what it hits (or the background) with `weight`.
@@ -614,17 +805,46 @@ fn follow_secondary(
     branch: Branch,
     acc: &mut Accumulator,
 ) {
-    let m = &surface.material;
-    let p = &surface.point;
     if scene.settings.mode != Mode::Trace || depth >= scene.settings.max_depth {
         return;
     }
     // Whitted: C += k_r * C(reflected) + k_t * C(refracted).
     let first_branch = |b: Branch| if depth == 0 { b } else { branch };
+    let (refracted, reflected) = secondary_rays(surface, weight);
+    if let Some((ray, weight)) = refracted {
+        radiance(
+            scene,
+            &ray,
+            weight,
+            depth + 1,
+            first_branch(Branch::Refracted),
+            acc,
+        );
+    }
+    if let Some((ray, weight)) = reflected {
+        radiance(
+            scene,
+            &ray,
+            weight,
+            depth + 1,
+            first_branch(Branch::Reflected),
+            acc,
+        );
+    }
+}
+
+/// The refracted and the reflected ray leaving a surface reached with path weight `weight`,
+/// each with its own path weight (`weight · k_t`, `weight · k_r`; total internal reflection
+/// moves `k_t` into the reflection); `None` where the material spawns no such ray.
+#[inline]
+fn secondary_rays(surface: &Surface, weight: Vec3) -> (Option<(Ray, Vec3)>, Option<(Ray, Vec3)>) {
+    let m = &surface.material;
+    let p = &surface.point;
     let incoming = -p.to_viewer;
     let n = p.normal;
     let reflect_dir = incoming - 2.0 * incoming.dot(n) * n;
     let mut reflect_weight = m.reflectivity;
+    let mut refracted = None;
     if m.transparency != Vec3::ZERO {
         // Snell's law with η = ior inside, 1 outside; `entering` says which side we are on.
         let eta = if surface.entering { 1.0 / m.ior } else { m.ior };
@@ -642,17 +862,10 @@ fn follow_secondary(
                 t_min: 0.0,
                 t_max: f32::INFINITY,
             };
-            radiance(
-                scene,
-                &ray,
-                weight * m.transparency,
-                depth + 1,
-                first_branch(Branch::Refracted),
-                acc,
-            );
+            refracted = Some((ray, weight * m.transparency));
         }
     }
-    if reflect_weight != Vec3::ZERO {
+    let reflected = (reflect_weight != Vec3::ZERO).then(|| {
         let dir = reflect_dir.normalize_or_zero();
         let ray = Ray {
             origin: offset_origin(surface, dir),
@@ -660,15 +873,9 @@ fn follow_secondary(
             t_min: 0.0,
             t_max: f32::INFINITY,
         };
-        radiance(
-            scene,
-            &ray,
-            weight * reflect_weight,
-            depth + 1,
-            first_branch(Branch::Reflected),
-            acc,
-        );
-    }
+        (ray, weight * reflect_weight)
+    });
+    (refracted, reflected)
 }
 
 /// Shadow-ray count and time of one shading point (interior mutability, so the visibility
