@@ -8,7 +8,7 @@
 
 pub mod lighting;
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 use std::time::{Duration, Instant};
 
 use glam::Vec3;
@@ -63,6 +63,8 @@ pub struct RayCounts {
     pub shadow: u64,
     /// Reflected and refracted rays.
     pub secondary: u64,
+    /// Of the `secondary` rays, those traced in packets.
+    pub secondary_in_packets: u64,
     /// Time in shadow-ray (any-hit) queries, summed over threads; zero unless
     /// [`set_detailed_timing`] is on.
     pub shadow_time: Duration,
@@ -77,6 +79,7 @@ impl RayCounts {
         self.primary += o.primary;
         self.shadow += o.shadow;
         self.secondary += o.secondary;
+        self.secondary_in_packets += o.secondary_in_packets;
         self.shadow_time += o.shadow_time;
         self.secondary_time += o.secondary_time;
     }
@@ -521,6 +524,16 @@ impl PacketTargets<'_> {
 /// those rays one at a time; at least this many trace them as one packet.
 pub const SECONDARY_PACKET_LANES: u32 = 4;
 
+/// The least number of lanes traced as a secondary packet (see [`SECONDARY_PACKET_LANES`]).
+static SECONDARY_LANES: AtomicU32 = AtomicU32::new(SECONDARY_PACKET_LANES);
+
+/// Sets the least number of lanes wanting a reflected (or refracted) ray for which they are
+/// traced as one packet (process-wide, for benchmarks; default [`SECONDARY_PACKET_LANES`];
+/// 9 or more: never). The image does not depend on it.
+pub fn set_secondary_packet_lanes(lanes: u32) {
+    SECONDARY_LANES.store(lanes, Ordering::Relaxed);
+}
+
 /// The packets of secondary rays below the camera hits, one prepared packet per bounce depth;
 /// reused from packet to packet.
 #[derive(Default)]
@@ -607,16 +620,25 @@ fn follow_packet(
         (&refracted, Branch::Refracted),
         (&reflected, Branch::Reflected),
     ] {
-        let lanes = (0..8).filter(|&l| spawned[l].is_some()).fold(0u8, |m, l| m | 1 << l);
+        let lanes = (0..8)
+            .filter(|&l| spawned[l].is_some())
+            .fold(0u8, |m, l| m | 1 << l);
         if lanes == 0 {
             continue;
         }
-        if lanes.count_ones() < SECONDARY_PACKET_LANES {
+        if lanes.count_ones() < SECONDARY_LANES.load(Ordering::Relaxed) {
             // Too few to share a packet: one ray (and its whole subtree) at a time.
             for l in 0..8 {
                 if let Some((ray, weight)) = spawned[l] {
                     let mut acc = targets.lane(l, counts);
-                    radiance(scene, &ray, weight, depth + 1, child_branch(l, branch), &mut acc);
+                    radiance(
+                        scene,
+                        &ray,
+                        weight,
+                        depth + 1,
+                        child_branch(l, branch),
+                        &mut acc,
+                    );
                 }
             }
             continue;
@@ -639,6 +661,7 @@ fn follow_packet(
         }
         packet.active = lanes;
         counts.secondary += u64::from(lanes.count_ones());
+        counts.secondary_in_packets += u64::from(lanes.count_ones());
         let mut hits = [None; 8];
         timed(&mut counts.secondary_time, || {
             trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets)
@@ -941,4 +964,48 @@ fn visible_direction(
         t_max: f32::INFINITY,
     };
     !shadow.query(scene, &ray)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A glass surface at the origin, normal `+y`, seen along `incoming`, from outside
+    /// (`entering`) or from inside.
+    fn glass(incoming: Vec3, entering: bool) -> Surface {
+        Surface {
+            point: SurfacePoint {
+                position: Vec3::ZERO,
+                normal: Vec3::Y,
+                to_viewer: -incoming.normalize(),
+            },
+            geometric_normal: Vec3::Y,
+            entering,
+            material: Material {
+                reflectivity: Vec3::splat(0.25),
+                transparency: Vec3::splat(0.5),
+                ior: 1.5,
+                ..Material::default()
+            },
+            error: Vec3::ZERO,
+        }
+    }
+
+    #[test]
+    fn a_steep_ray_inside_glass_is_totally_reflected_with_both_weights() {
+        // 60° from the normal, beyond the critical angle asin(1/1.5) ≈ 41.8°.
+        let incoming = Vec3::new(60f32.to_radians().sin(), -60f32.to_radians().cos(), 0.0);
+        let (refracted, reflected) = secondary_rays(&glass(incoming, false), Vec3::splat(2.0));
+        assert!(refracted.is_none());
+        let (ray, weight) = reflected.expect("a reflected ray");
+        assert_eq!(weight, Vec3::splat(2.0 * 0.75));
+        assert!((ray.dir - Vec3::new(incoming.x, -incoming.y, 0.0)).length() < 1e-6);
+        // From outside, the same angle refracts (Snell: sin θ_t = sin 60° / 1.5).
+        let (refracted, reflected) = secondary_rays(&glass(incoming, true), Vec3::ONE);
+        let (ray, weight) = refracted.expect("a refracted ray");
+        assert_eq!(weight, Vec3::splat(0.5));
+        assert!((ray.dir.x - 60f32.to_radians().sin() / 1.5).abs() < 1e-6);
+        assert!(ray.dir.y < 0.0);
+        assert_eq!(reflected.map(|(_, w)| w), Some(Vec3::splat(0.25)));
+    }
 }
