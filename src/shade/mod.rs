@@ -591,6 +591,10 @@ pub fn shade_packet(
     clippy::too_many_arguments,
     reason = "the recursion carries the packet, its paths, the targets and the scratch"
 )]
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several per-lane arrays at once"
+)]
 fn follow_packet(
     scene: &FlatScene,
     prep: &PacketShading,
@@ -605,8 +609,8 @@ fn follow_packet(
         return;
     };
     // Compute each lane's refracted and reflected rays and their path weights.
-    let mut refracted = [None::<(Ray, Vec3)>; 8];
-    let mut reflected = [None::<(Ray, Vec3)>; 8];
+    let mut refracted = [None::<WeightedRay>; 8];
+    let mut reflected = [None::<WeightedRay>; 8];
     for l in 0..8 {
         if let Some(surface) = prep.surfaces[l].as_ref() {
             let (refract, reflect) = secondary_rays(surface, paths[l].0);
@@ -856,11 +860,14 @@ fn follow_secondary(
     }
 }
 
+/// A secondary ray and the weight of its path.
+type WeightedRay = (Ray, Vec3);
+
 /// The refracted and the reflected ray leaving a surface reached with path weight `weight`,
 /// each with its own path weight (`weight · k_t`, `weight · k_r`; total internal reflection
 /// moves `k_t` into the reflection); `None` where the material spawns no such ray.
 #[inline]
-fn secondary_rays(surface: &Surface, weight: Vec3) -> (Option<(Ray, Vec3)>, Option<(Ray, Vec3)>) {
+fn secondary_rays(surface: &Surface, weight: Vec3) -> (Option<WeightedRay>, Option<WeightedRay>) {
     let m = &surface.material;
     let p = &surface.point;
     let incoming = -p.to_viewer;
