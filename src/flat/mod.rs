@@ -60,7 +60,7 @@ struct MaterialTable {
     materials: Vec<Material>,
     /// The index of the `Material` of each entity that has one (material entities and shape
     /// entities with their own).
-    slots: HashMap<hecs::Entity, u32>,
+    slots: EntitySlots,
     /// For each mesh file, the index of its first MTL material.
     mesh_bases: Vec<u32>,
 }
@@ -69,7 +69,7 @@ impl MaterialTable {
     fn new(scene: &Scene) -> MaterialTable {
         let world = &scene.world;
         let mut materials = Vec::new();
-        let mut slots = HashMap::new();
+        let mut slots = EntitySlots::default();
         let mut add = |materials: &mut Vec<Material>, entity: Option<hecs::Entity>, m: Material| {
             if let Some(e) = entity {
                 slots.insert(e, materials.len() as u32);
@@ -231,13 +231,33 @@ impl FlatScene {
     }
 }
 
+/// A `u32` per entity, indexed by `Entity::id` (hecs keeps ids dense): a full extraction
+/// looks up every shape's material, and this is cheaper than hashing for thousands of them.
+#[derive(Debug, Clone, Default)]
+struct EntitySlots(Vec<u32>);
+
+impl EntitySlots {
+    fn insert(&mut self, entity: hecs::Entity, slot: u32) {
+        let i = entity.id() as usize;
+        if self.0.len() <= i {
+            self.0.resize(i + 1, u32::MAX);
+        }
+        self.0[i] = slot;
+    }
+
+    fn get(&self, entity: hecs::Entity) -> Option<u32> {
+        let slot = self.0.get(entity.id() as usize).copied()?;
+        (slot != u32::MAX).then_some(slot)
+    }
+}
+
 /// A flat scene with what [`IncrementalExtract`] needs to find its parts' entities again.
 struct Extracted {
     flat: FlatScene,
     /// The entity of each object, in the order of `flat.objects`.
     entities: Vec<hecs::Entity>,
     /// The index in `flat.materials` of each entity's own `Material`.
-    material_slots: HashMap<hecs::Entity, u32>,
+    material_slots: EntitySlots,
 }
 
 /// [`FlatScene::extract`], also returning the entities of the objects and materials.
@@ -365,7 +385,7 @@ struct ObjectInputs<'a> {
     /// The flat materials, the default one last.
     materials: &'a [Material],
     /// The index in `materials` of each entity's own `Material`.
-    material_slots: &'a HashMap<hecs::Entity, u32>,
+    material_slots: &'a EntitySlots,
     meshes: &'a [Arc<MeshAccel>],
 }
 
@@ -402,12 +422,14 @@ fn flatten_object<K: ShapeKind>(
     let shape = shape.object_shape(mesh);
     // Its own material, else the one it shares, else the mesh's own (per triangle) or the
     // default.
-    let own = inputs.material_slots.get(&entity);
+    let slots = inputs.material_slots;
     let material = match (
-        own.or_else(|| shared.and_then(|s| inputs.material_slots.get(&s.0))),
+        slots
+            .get(entity)
+            .or_else(|| shared.and_then(|s| slots.get(s.0))),
         &shape,
     ) {
-        (Some(&m), _) => m,
+        (Some(m), _) => m,
         (None, ObjectShape::Mesh { .. }) => u32::MAX,
         (None, _) => (inputs.materials.len() - 1) as u32,
     };
@@ -454,7 +476,7 @@ pub struct IncrementalExtract {
     entities: Vec<hecs::Entity>,
     slots: HashMap<hecs::Entity, usize>,
     /// The index in `flat.materials` of each entity's own `Material`.
-    material_slots: HashMap<hecs::Entity, u32>,
+    material_slots: EntitySlots,
     /// World boxes of the bounded objects, as the top-level BVH was last fitted to.
     boxes: Vec<Aabb>,
     transforms: hecs::ChangeTracker<Transform>,
@@ -493,7 +515,7 @@ impl IncrementalExtract {
             flat: extracted.flat,
             entities: Vec::new(),
             slots: HashMap::new(),
-            material_slots: HashMap::new(),
+            material_slots: EntitySlots::default(),
             boxes: Vec::new(),
             transforms,
             materials,
@@ -504,7 +526,7 @@ impl IncrementalExtract {
     }
 
     /// After a full extraction: the entity lookups, the boxes and the tree's built size.
-    fn index(&mut self, entities: Vec<hecs::Entity>, material_slots: HashMap<hecs::Entity, u32>) {
+    fn index(&mut self, entities: Vec<hecs::Entity>, material_slots: EntitySlots) {
         self.slots = entities.iter().enumerate().map(|(i, &e)| (e, i)).collect();
         self.entities = entities;
         self.material_slots = material_slots;
@@ -552,7 +574,7 @@ impl IncrementalExtract {
         let flat = &mut self.flat;
         let mut changed_slots = Vec::with_capacity(edited.len());
         for (entity, material) in edited {
-            if let Some(&slot) = self.material_slots.get(&entity) {
+            if let Some(slot) = self.material_slots.get(entity) {
                 flat.materials[slot as usize] = material;
                 changed_slots.push(slot);
             }
