@@ -7,11 +7,12 @@
 
 pub mod camera;
 pub mod lights;
+pub mod texture;
 
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use glam::{Affine3A, Mat3A, Vec3};
+use glam::{Affine3A, Mat3A, Vec2, Vec3};
 
 use crate::accel::{Aabb, Bvh, TriangleBvh};
 use crate::scene::{
@@ -34,17 +35,24 @@ pub struct MeshAccel {
     pub triangle_materials: Vec<u32>,
     /// Whether every material of the mesh is opaque (it then blocks shadow rays).
     pub opaque: bool,
+    /// Per-corner texture coordinates, if the file had them.
+    pub uvs: Option<Vec<[Vec2; 3]>>,
+    /// Whether some triangle's material has a map that can cut it out (its hits are then
+    /// filtered, see `flat::texture`).
+    pub cuts_out: bool,
 }
 
 /// Builds the bottom-level structure of each mesh (in parallel inside the BVH builder).
 pub fn build_meshes(scene: &Scene) -> Vec<Arc<MeshAccel>> {
     // The mesh files' materials sit in the flat material array as `MaterialTable` lays it out.
     let table = MaterialTable::new(scene);
+    // (which maps can cut out does not depend on the encoding)
+    let textures = texture::FlatTextures::new(&scene.textures, scene.settings.encoding);
     scene
         .meshes
         .iter()
         .zip(&table.mesh_bases)
-        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &table.materials)))
+        .map(|(asset, &base)| Arc::new(mesh_accel(asset, base, &table.materials, &textures)))
         .collect()
 }
 
@@ -116,7 +124,12 @@ impl MaterialTable {
     }
 }
 
-fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> MeshAccel {
+fn mesh_accel(
+    asset: &MeshAsset,
+    material_base: u32,
+    materials: &[Material],
+    textures: &texture::FlatTextures,
+) -> MeshAccel {
     let triangle_materials: Vec<u32> = asset
         .triangle_materials
         .iter()
@@ -131,7 +144,13 @@ fn mesh_accel(asset: &MeshAsset, material_base: u32, materials: &[Material]) -> 
     let opaque = triangle_materials
         .iter()
         .all(|&m| m == u32::MAX || materials[m as usize].transparency == Vec3::ZERO);
+    let cuts_out = asset.uvs.is_some()
+        && triangle_materials
+            .iter()
+            .any(|&m| m != u32::MAX && textures.may_cut_out(&materials[m as usize]));
     MeshAccel {
+        uvs: asset.uvs.clone(),
+        cuts_out,
         bvh: TriangleBvh::build(&asset.triangles),
         triangles: asset.triangles.clone(),
         normals: asset.normals.clone(),
@@ -192,6 +211,8 @@ pub struct Object {
     pub identity: bool,
     /// Whether it blocks shadow rays (opaque material).
     pub opaque: bool,
+    /// Whether its hits pass through a cut-out map (meshes and triangles; see `flat::texture`).
+    pub cuts_out: bool,
 }
 
 /// Everything a frame needs, flat.
@@ -215,6 +236,8 @@ pub struct FlatScene {
     pub meshes: Vec<Arc<MeshAccel>>,
     /// Lights, one array per type.
     pub lights: Lights,
+    /// The materials' textures, decoded for the settings' encoding.
+    pub textures: texture::FlatTextures,
 }
 
 impl FlatScene {
@@ -288,6 +311,12 @@ fn extract_with_entities(
     shapes.extend(flatten_kind::<Mesh>(world, &inputs));
     shapes.sort_by_key(|(i, _, _)| *i);
 
+    // Mark the objects whose hits a cut-out map filters.
+    let textures = texture::FlatTextures::new(&scene.textures, settings.encoding);
+    for (_, _, object) in &mut shapes {
+        object.cuts_out = cuts_out(object, &materials, meshes, &textures);
+    }
+
     // Put the bounded objects first (the top-level BVH indexes them), the infinite planes after.
     let (planes, bounded): (Vec<_>, Vec<_>) = shapes
         .into_iter()
@@ -316,6 +345,7 @@ fn extract_with_entities(
         first_plane,
         tlas,
         meshes: meshes.to_vec(),
+        textures,
     };
     Extracted {
         flat,
@@ -442,9 +472,28 @@ fn flatten_object<K: ShapeKind>(
         id: index.0,
         identity: to_world == Affine3A::IDENTITY,
         opaque: true,
+        cuts_out: false,
     };
     object.opaque = is_opaque(&object, inputs.materials, inputs.meshes);
     object
+}
+
+/// Whether an object's hits go through the cut-out filter: its material has a map that can cut
+/// it out, and the shape has texture coordinates (a mesh without `vt` has none).
+fn cuts_out(
+    object: &Object,
+    materials: &[Material],
+    meshes: &[Arc<MeshAccel>],
+    textures: &texture::FlatTextures,
+) -> bool {
+    match (object.material, &object.shape) {
+        (u32::MAX, ObjectShape::Mesh { mesh }) => meshes[*mesh as usize].cuts_out,
+        (m, ObjectShape::Mesh { mesh }) => {
+            meshes[*mesh as usize].uvs.is_some() && textures.may_cut_out(&materials[m as usize])
+        }
+        (m, ObjectShape::Triangle { .. }) => textures.may_cut_out(&materials[m as usize]),
+        _ => false,
+    }
 }
 
 /// Whether an object blocks shadow rays: its material is opaque (a mesh without an override:
@@ -570,7 +619,8 @@ impl IncrementalExtract {
             return stats;
         }
 
-        // Copy the materials that changed; the objects that use one may have changed opacity.
+        // Copy the materials that changed; the objects that use one may have changed opacity
+        // (or cut-out maps).
         let flat = &mut self.flat;
         let mut changed_slots = Vec::with_capacity(edited.len());
         for (entity, material) in edited {
@@ -584,6 +634,8 @@ impl IncrementalExtract {
             for object in &mut flat.objects {
                 if changed_slots.contains(&object.material) {
                     object.opaque = is_opaque(object, &flat.materials, &flat.meshes);
+                    object.cuts_out =
+                        cuts_out(object, &flat.materials, &flat.meshes, &flat.textures);
                 }
             }
         }
@@ -607,9 +659,10 @@ impl IncrementalExtract {
                 ObjectShape::Triangle { .. } => flatten_one::<Triangle>(world, entity, &inputs),
                 ObjectShape::Mesh { .. } => flatten_one::<Mesh>(world, entity, &inputs),
             };
-            let Some(object) = refreshed else {
+            let Some(mut object) = refreshed else {
                 continue;
             };
+            object.cuts_out = cuts_out(&object, &flat.materials, &flat.meshes, &flat.textures);
             flat.objects[slot] = object;
             if slot < flat.first_plane {
                 self.boxes[slot] = world_bounds(&flat.objects[slot], &flat.meshes);

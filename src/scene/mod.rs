@@ -12,6 +12,7 @@ mod diagnose;
 pub mod file;
 pub(crate) mod locate;
 pub mod mesh;
+pub mod texture;
 pub(crate) mod validate;
 
 use std::collections::HashMap;
@@ -84,6 +85,8 @@ pub struct Scene {
     pub world: hecs::World,
     /// Every scene file the scene was read from: the scene file, then each included file.
     pub sources: Vec<PathBuf>,
+    /// Every texture the materials use, each file read once.
+    pub textures: texture::TextureStore,
 }
 
 /// The largest scene file feny reads (bytes): scene files describe, meshes hold geometry.
@@ -118,7 +121,22 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         source.drain(..'\u{feff}'.len_utf8());
     }
     // Parse the file and its includes; expand prefabs and repetitions into plain entities.
+    // The texture maps the materials name are recorded while parsing (see `texture`).
+    texture::begin_requests();
     let composed = compose::compose(path, source)?;
+
+    // Load the maps the scene's own materials name first, so a material's slot is its binding.
+    let mut textures = texture::TextureStore::default();
+    let texture_sources: Vec<texture::SourceText> = composed
+        .sources
+        .iter()
+        .map(|s| texture::SourceText {
+            path: &s.path,
+            text: &s.text,
+            included_from: &s.included_from,
+        })
+        .collect();
+    texture::resolve_requests(&texture::take_requests(), &texture_sources, &mut textures)?;
 
     // Spawn one material entity per named material, in name order, for shapes to share.
     let file = &composed.root;
@@ -134,12 +152,16 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
 
     // Spawn one entity per entry, resolving material names and loading each mesh once.
     let mut spawner = Spawner::new(&composed.sources, named_materials);
+    spawner.textures = textures;
     for (index, entry) in composed.entities.iter().enumerate() {
         let mut entity = spawner.entity(index, entry)?;
         world.spawn(entity.build());
     }
     let Spawner {
-        cameras, meshes, ..
+        cameras,
+        meshes,
+        textures,
+        ..
     } = spawner;
     // Check what only the whole scene can show: a camera, and settings that can be rendered.
     let sources = composed.sources.iter().map(|s| s.path.clone()).collect();
@@ -170,6 +192,7 @@ pub fn load_str(path: &Path, mut source: String) -> Result<Scene> {
         world,
         source,
         sources,
+        textures,
     })
 }
 
@@ -187,6 +210,8 @@ struct Spawner<'a> {
     cameras: usize,
     /// Light names seen so far, with the entity that has each ("entity 3").
     light_names: HashMap<String, String>,
+    /// Textures of the scene's materials and of its meshes' MTL files.
+    textures: texture::TextureStore,
 }
 
 impl<'a> Spawner<'a> {
@@ -204,6 +229,7 @@ impl<'a> Spawner<'a> {
             mesh_ids: HashMap::new(),
             cameras: 0,
             light_names: HashMap::new(),
+            textures: texture::TextureStore::default(),
         }
     }
 
@@ -588,7 +614,7 @@ impl<'a> Spawner<'a> {
                 .with_help("the path is relative to the scene file's folder")
                 .into());
         }
-        let mut asset = mesh::load_obj(&file)?;
+        let mut asset = mesh::load_obj_with(&file, &mut self.textures)?;
         if !m.smooth {
             asset.normals = None;
         }
