@@ -522,7 +522,7 @@ impl PacketTargets<'_> {
 
 /// Fewer lanes than this wanting a reflected (or a refracted) ray at the same bounce trace
 /// those rays one at a time; at least this many trace them as one packet.
-pub const SECONDARY_PACKET_LANES: u32 = 4;
+pub const SECONDARY_PACKET_LANES: u32 = 2;
 
 /// The least number of lanes traced as a secondary packet (see [`SECONDARY_PACKET_LANES`]).
 static SECONDARY_LANES: AtomicU32 = AtomicU32::new(SECONDARY_PACKET_LANES);
