@@ -33,6 +33,10 @@ pub struct Overrides {
     pub samples: Option<u32>,
     /// Ray casting or ray tracing.
     pub mode: Option<Mode>,
+    /// The 8-bit output encoding.
+    pub encoding: Option<Encoding>,
+    /// Exposure in stops (see [`Settings::exposure`]).
+    pub exposure: Option<f32>,
 }
 
 /// What to render and where to write it.
@@ -104,6 +108,13 @@ pub fn settings_with_overrides(scene: &Scene, overrides: &Overrides) -> Result<S
     }
     if let Some(m) = overrides.mode {
         s.mode = m;
+    }
+    if let Some(e) = overrides.encoding {
+        s.encoding = e;
+    }
+    if let Some(stops) = overrides.exposure {
+        scene::file::check_exposure(stops).map_err(|m| Error::Usage(format!("--exposure: {m}")))?;
+        s.exposure = stops;
     }
     scene::check_resolution(s.width, s.height)
         .map_err(|m| Error::Usage(format!("{m}; lower --width/--height")))?;
@@ -552,6 +563,62 @@ pub fn degenerate_warnings(scene: &Scene) -> Vec<String> {
             )
         })
         .collect()
+}
+
+/// `feny check`'s warnings about materials whose reflectivity or transparency the scene's mode
+/// ignores: ray casting (`Cast`) shades the first hit only. Named materials by name, inline
+/// ones by their entity, MTL materials by name and file; in that order.
+pub fn mode_warnings(scene: &Scene) -> Vec<String> {
+    if scene.settings.mode != Mode::Cast {
+        return Vec::new();
+    }
+    let ignored = |m: &scene::Material| {
+        let mut parts = Vec::new();
+        if m.reflectivity != glam::Vec3::ZERO {
+            parts.push("reflectivity");
+        }
+        if m.transparency != glam::Vec3::ZERO {
+            parts.push("transparency");
+        }
+        (!parts.is_empty()).then(|| parts.join(" and "))
+    };
+    let warning = |what: String, parts: String| {
+        format!(
+            "warning: {what} has {parts}, which ray casting ignores (the scene's mode is Cast); set `mode: Trace` in its settings or render with --mode trace"
+        )
+    };
+    let world = &scene.world;
+    let mut named: Vec<(String, String)> = world
+        .query::<(&scene::Material, &scene::MaterialName)>()
+        .iter()
+        .filter_map(|(m, n)| Some((n.0.clone(), ignored(m)?)))
+        .collect();
+    named.sort();
+    let mut inline: Vec<(u32, String)> = world
+        .query::<(&scene::Material, &scene::EntityIndex)>()
+        .without::<&scene::MaterialName>()
+        .iter()
+        .filter_map(|(m, i)| Some((i.0, ignored(m)?)))
+        .collect();
+    inline.sort();
+    let mut out: Vec<String> = named
+        .into_iter()
+        .map(|(name, parts)| warning(format!("material \"{name}\""), parts))
+        .collect();
+    out.extend(
+        inline
+            .into_iter()
+            .map(|(i, parts)| warning(format!("the material of entity {i}"), parts)),
+    );
+    for mesh in &scene.meshes {
+        for (m, name) in mesh.materials.iter().zip(&mesh.material_names) {
+            if let Some(parts) = ignored(m) {
+                let what = format!("material \"{name}\" of {}", mesh.path.display());
+                out.push(warning(what, parts));
+            }
+        }
+    }
+    out
 }
 
 /// `feny check`'s summary of a loaded scene: counts of entities, shapes, lights, materials

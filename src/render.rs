@@ -498,13 +498,22 @@ fn store_tile(
     let h = TILE.min(height - y0);
     let slots = scene.term_slots();
     let samples = scene.settings.samples;
+    // Radiance is averaged over the samples and scaled by the exposure (both exactly 1 by
+    // default, when nothing is multiplied).
+    let radiance = if samples > 1 {
+        1.0 / samples as f32 * scene.settings.exposure_scale()
+    } else {
+        scene.settings.exposure_scale()
+    };
+    if radiance != 1.0 {
+        tile.terms.iter_mut().for_each(|v| *v *= radiance);
+        for s in &mut tile.split {
+            s.reflected *= radiance;
+            s.refracted *= radiance;
+        }
+    }
     if samples > 1 {
         let inv = 1.0 / samples as f32;
-        tile.terms.iter_mut().for_each(|v| *v *= inv);
-        for s in &mut tile.split {
-            s.reflected *= inv;
-            s.refracted *= inv;
-        }
         tile.normal.iter_mut().for_each(|v| *v *= inv);
         tile.albedo.iter_mut().for_each(|v| *v *= inv);
     }

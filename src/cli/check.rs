@@ -19,6 +19,9 @@ pub fn run(args: &CheckArgs) -> Result<()> {
         "{}",
         pipeline::scene_summary(&args.scene, &scene).trim_end()
     );
+    for warning in pipeline::mode_warnings(&scene) {
+        eprintln!("{warning}");
+    }
     for warning in pipeline::degenerate_warnings(&scene) {
         eprintln!("{warning}");
     }

@@ -11,7 +11,15 @@ use feny::film::{self, exr::AovCompression};
 use feny::frames::{self, Shard};
 use feny::pipeline::{self, FramesRequest, Overrides, RenderRequest};
 use feny::render::{self, RenderOptions};
-use feny::scene::{self, Mode, Scene};
+use feny::scene::{self, Encoding, Mode, Scene};
+
+#[derive(Clone, Copy, ValueEnum)]
+enum EncodingArg {
+    /// 8-bit values are round(clamp(C, 0, 1) · 255).
+    Direct,
+    /// The sRGB transfer curve first (textures are sRGB-decoded).
+    Srgb,
+}
 
 #[derive(Clone, Copy, ValueEnum)]
 enum ModeArg {
@@ -45,6 +53,14 @@ pub struct RenderArgs {
     /// Ray casting or ray tracing (overrides the scene's settings).
     #[arg(long, value_enum)]
     mode: Option<ModeArg>,
+    /// The 8-bit output encoding, and how texels become coefficients (overrides the scene's
+    /// settings).
+    #[arg(long, value_enum, ignore_case = true)]
+    encoding: Option<EncodingArg>,
+    /// Exposure in stops: radiance is multiplied by 2^STOPS before it is written, in every
+    /// output (overrides the scene's settings; e.g. `--exposure 1` doubles, `-1` halves).
+    #[arg(long, value_name = "STOPS", allow_negative_numbers = true)]
+    exposure: Option<f32>,
     /// Also write each term as a PNG: PREFIX.emission.png, PREFIX.diffuse.png, ...,
     /// PREFIX.<light>.<term>.png.
     #[arg(long, value_name = "PREFIX")]
@@ -101,6 +117,11 @@ impl RenderArgs {
                     ModeArg::Cast => Mode::Cast,
                     ModeArg::Trace => Mode::Trace,
                 }),
+                encoding: self.encoding.map(|e| match e {
+                    EncodingArg::Direct => Encoding::Direct,
+                    EncodingArg::Srgb => Encoding::Srgb,
+                }),
+                exposure: self.exposure,
             },
             terms: self.terms.clone(),
             aov: self.aov.clone(),

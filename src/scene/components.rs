@@ -282,6 +282,10 @@ impl<'de> Deserialize<'de> for MaterialRef {
             fn visit_str<E: serde::de::Error>(self, s: &str) -> Result<MaterialRef, E> {
                 Ok(MaterialRef::Named(s.to_owned()))
             }
+            /// `Material()`: every field at its default.
+            fn visit_unit<E: serde::de::Error>(self) -> Result<MaterialRef, E> {
+                Ok(MaterialRef::Inline(Material::default()))
+            }
             fn visit_map<A: serde::de::MapAccess<'de>>(
                 self,
                 m: A,

@@ -124,12 +124,45 @@ impl<'de, T: Deserialize<'de>> Deserialize<'de> for Ordered<T> {
 struct IncludedFile {
     #[serde(default)]
     include: Vec<String>,
-    #[serde(default)]
+    #[serde(default, deserialize_with = "unique_materials")]
     materials: BTreeMap<String, Material>,
     #[serde(default)]
     prefabs: Prefabs,
     #[serde(default)]
     entities: Vec<Vec<Component>>,
+}
+
+/// A file's `materials` map, refusing a name written twice (a map would silently keep the
+/// last one).
+pub(crate) fn unique_materials<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<BTreeMap<String, Material>, D::Error> {
+    struct Visitor;
+    impl<'de> serde::de::Visitor<'de> for Visitor {
+        type Value = BTreeMap<String, Material>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str(
+                "a map of material names to materials, `{ \"red\": (diffuse: (0.8, 0.1, 0.1)) }`",
+            )
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(
+            self,
+            mut m: A,
+        ) -> std::result::Result<Self::Value, A::Error> {
+            let mut out = BTreeMap::new();
+            while let Some(name) = m.next_key::<String>()? {
+                if out.contains_key(&name) {
+                    return Err(serde::de::Error::custom(format!(
+                        "the material \"{name}\" is defined twice in this `materials` map"
+                    )));
+                }
+                let material = m.next_value::<Material>()?;
+                out.insert(name, material);
+            }
+            Ok(out)
+        }
+    }
+    d.deserialize_map(Visitor)
 }
 
 /// `Repeat(count: 8, step: (translation: (1, 0, 0)))`: this entity, `count` times (or on a

@@ -34,8 +34,8 @@ pub struct SceneFile {
         deserialize_with = "validate::color"
     )]
     pub ambient: Vec3,
-    /// Materials by name, used as `Material("name")`. Default none.
-    #[serde(default)]
+    /// Materials by name, used as `Material("name")`; each name once. Default none.
+    #[serde(default, deserialize_with = "crate::scene::compose::unique_materials")]
     pub materials: BTreeMap<String, Material>,
     /// Other files whose materials, prefabs and entities this scene uses, each path relative
     /// to this file's folder. Default none.
@@ -108,6 +108,10 @@ pub struct Settings {
     /// `Cast` or `Trace`. Default `Cast`.
     #[serde(default)]
     pub mode: Mode,
+    /// Exposure in stops: every radiance reaching the film (each term buffer, hence the image)
+    /// is multiplied by `2^exposure`, in [-32, 32]. Default 0 (unchanged, bit for bit).
+    #[serde(default, deserialize_with = "exposure_stops")]
+    pub exposure: f32,
     /// Trace mode: the deepest reflection/refraction bounce. Default 5.
     #[serde(default = "default_max_depth")]
     pub max_depth: u32,
@@ -126,6 +130,33 @@ pub struct Settings {
 
 fn default_fps() -> f32 {
     24.0
+}
+
+/// The largest exposure (either way), in stops: `2^32` keeps every product finite.
+pub const MAX_EXPOSURE: f32 = 32.0;
+
+/// Whether `stops` is an exposure feny accepts; the error says why not.
+pub fn check_exposure(stops: f32) -> Result<(), String> {
+    if stops.is_finite() && stops.abs() <= MAX_EXPOSURE {
+        Ok(())
+    } else {
+        Err(format!(
+            "exposure {stops} is outside [-{MAX_EXPOSURE}, {MAX_EXPOSURE}] stops"
+        ))
+    }
+}
+
+impl Settings {
+    /// The factor the exposure multiplies radiance by: `2^exposure` (exactly 1 for 0).
+    pub fn exposure_scale(&self) -> f32 {
+        self.exposure.exp2()
+    }
+}
+
+fn exposure_stops<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    let stops = f32::deserialize(d)?;
+    check_exposure(stops).map_err(serde::de::Error::custom)?;
+    Ok(stops)
 }
 
 fn positive_option<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f32>, D::Error> {
@@ -155,6 +186,7 @@ impl Default for Settings {
             specular: SpecularModel::default(),
             encoding: Encoding::default(),
             mode: Mode::default(),
+            exposure: 0.0,
             max_depth: default_max_depth(),
             fps: default_fps(),
             frames: None,
