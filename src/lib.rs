@@ -18,6 +18,11 @@
 //! `frames` (animation sequences), `pipeline` (a still or a sequence as one library call, the
 //! layer under `feny render`), `throughput` (`feny bench`) and `watch` (the live preview).
 //!
+//! The world holds one component per shape kind (`scene::Sphere`, `Plane`, `Cuboid`,
+//! `Triangle`, `Mesh`) and per light kind (`PointLight`, `DirectionalLight`, `SpotLight`), so
+//! each system queries the kinds it handles; materials are components too: a shape's own
+//! `Material`, or a `SharedMaterial` pointing at the material entity of a named one.
+//!
 //! An animation runs the same stages per frame after `anim::animate` has written the frame's
 //! keyframed values (declared in the scene file, as `scene::animation`) into the world;
 //! `frames` drives that loop (range, shard, resume), parsing the scene and building the mesh

@@ -86,6 +86,7 @@ pub fn factors(film: &Film, edits: &[LightEdit]) -> Result<Vec<Vec3>> {
 
 /// [`factors`] for lights named `names` (in slot order).
 pub fn factors_for(names: &[String], edits: &[LightEdit]) -> Result<Vec<Vec3>> {
+    // Every light keeps its terms unless an edit names it
     let mut factors = vec![Vec3::ONE; names.len()];
     let mut seen = vec![false; names.len()];
     let known = || {
@@ -102,6 +103,7 @@ pub fn factors_for(names: &[String], edits: &[LightEdit]) -> Result<Vec<Vec3>> {
             )
         }
     };
+    // Match each edit to its light: an unknown or repeated name is an error, with the names
     for edit in edits {
         let Some(l) = names.iter().position(|n| *n == edit.name) else {
             let hint = nearest(&edit.name, names.iter().map(String::as_str))
@@ -160,6 +162,7 @@ pub fn relit_beauty(film: &Film, factors: &[Vec3]) -> Vec<Vec3> {
             }
         })
         .collect();
+    // Sum the slots band by band (16 rows), each in slot order
     let mut out = vec![Vec3::ZERO; pixels];
     let chunk = (film.width as usize).max(1) * 16;
     out.par_chunks_mut(chunk).enumerate().for_each(|(c, rows)| {
@@ -192,6 +195,7 @@ pub struct RelightTimes {
 /// Nothing is written if any edit is invalid.
 pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<RelightTimes> {
     use std::time::Instant;
+    // Check the output name and the edits before reading the whole file
     let kind = output
         .extension()
         .and_then(|e| e.to_str())
@@ -205,12 +209,14 @@ pub fn relight_file(input: &Path, edits: &[LightEdit], output: &Path) -> Result<
     film::atomic::check_writable(output)?;
     // The names first, from the header alone, so a typo fails at once.
     factors_for(&film::exr::read_aov_light_names(input)?, edits)?;
+    // Read the buffers
     let start = Instant::now();
     let mut aov = film::exr::read_aov(input)?;
     let mut times = RelightTimes {
         read: start.elapsed(),
         ..Default::default()
     };
+    // Relight and write: every buffer back to an EXR, or the relit image to a PNG
     let factors = factors(&aov.film, edits)?;
     let start = Instant::now();
     if kind.as_deref() == Some("exr") {

@@ -47,6 +47,7 @@ pub fn animate(world: &mut hecs::World, time: f32) {
         Option<&mut Camera>,
         Option<&mut Material>,
     )>() {
+        // Place it
         if let Some(t) = transform {
             set(&mut t.translation, &anim.translation, time);
             if let Some(r) = &anim.rotation {
@@ -54,6 +55,7 @@ pub fn animate(world: &mut hecs::World, time: f32) {
             }
             set(&mut t.scale, &anim.scale, time);
         }
+        // Its light, whichever kind it is
         if let Some(tracks) = &anim.light {
             if let Some(l) = point {
                 animate_point_light(tracks, l, time);
@@ -65,6 +67,7 @@ pub fn animate(world: &mut hecs::World, time: f32) {
                 animate_spot_light(tracks, l, time);
             }
         }
+        // Its camera, keeping the field of view renderable
         if let (Some(tracks), Some(c)) = (&anim.camera, camera) {
             set(&mut c.eye, &tracks.eye, time);
             set(&mut c.target, &tracks.target, time);
@@ -72,6 +75,7 @@ pub fn animate(world: &mut hecs::World, time: f32) {
             set(&mut c.fov, &tracks.fov, time);
             c.fov = c.fov.clamp(1e-3, 179.999);
         }
+        // Its own material
         if let (Some(tracks), Some(m)) = (&anim.material, material) {
             let unit = |v: Vec3| v.clamp(Vec3::ZERO, Vec3::ONE);
             set(&mut m.ambient, &tracks.ambient, time);

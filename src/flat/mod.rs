@@ -3,7 +3,9 @@
 //! [`build_meshes`] builds one bottom-level BVH per mesh file (once per scene, reused by every
 //! frame of an animation); [`FlatScene::extract`] is the system that queries the world and lays
 //! out objects, a top-level BVH over them, one light array per light type, the materials and the
-//! camera. After it, nothing touches the world: the hot path reads only these arrays.
+//! camera. It queries each shape and light kind's component on its own, and lays the materials
+//! out in one array (`MaterialTable`): a shared material is one entry for all its users. After
+//! it, nothing touches the world: the hot path reads only these arrays.
 
 pub mod camera;
 pub mod lights;

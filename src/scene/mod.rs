@@ -1,8 +1,9 @@
 //! Stage 1: scene file → `hecs::World`.
 //!
 //! [`load`] reads a RON scene, checks every value as it parses (so errors point at the value),
-//! resolves material names, loads each mesh file once, and spawns one entity per entry of
-//! `entities`. Nothing downstream of this module parses text; the world is written only here
+//! spawns one material entity per named material, loads each mesh file once, and spawns one
+//! entity per entry of `entities`: each component as written (a shape or light kind is its
+//! own component), a named material as a [`SharedMaterial`] reference to its entity. Nothing downstream of this module parses text; the world is written only here
 //! and by the `anim` system.
 
 pub mod animation;

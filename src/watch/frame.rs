@@ -109,9 +109,12 @@ pub fn render_pass(
     if cancel.load(Ordering::SeqCst) {
         return None;
     }
+    // Flatten the scene at the pass's resolution and samples
     let settings = pass.settings(&scene.settings);
     let meshes = flat::build_meshes(scene);
     let flat = FlatScene::extract(scene, &meshes, settings);
+
+    // Render every term slot, stopping early if a newer save cancels the pass
     let options = RenderOptions {
         threads,
         packets: true,
@@ -128,6 +131,8 @@ pub fn render_pass(
     if cancel.load(Ordering::SeqCst) {
         return None;
     }
+
+    // Pack the buffers and the lights' colours for the page
     let lights = light_infos(&flat);
     Some(pack(pass, &scene.settings, settings, lights, &film, stats))
 }
@@ -174,6 +179,7 @@ fn pack(
     film: &Film,
     stats: RenderStats,
 ) -> Frame {
+    // Lay out every term slot, then the reflected and refracted split, as little-endian f32
     let pixels = film.pixels();
     let slots = film.slots();
     let mut bytes = Vec::with_capacity((slots + 2) * pixels * 12);
