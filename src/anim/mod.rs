@@ -116,37 +116,19 @@ fn animate_colors(
 }
 
 fn animate_point_light(tracks: &LightTracks, l: &mut PointLight, time: f32) {
-    let colors = (
-        &mut l.ambient,
-        &mut l.diffuse,
-        &mut l.specular,
-        &mut l.intensity,
-    );
-    animate_colors(tracks, colors, time);
+    animate_colors(tracks, l.colors_mut(), time);
     set(&mut l.position, &tracks.position, time);
     set(&mut l.attenuation, &tracks.attenuation, time);
     l.attenuation = l.attenuation.max(Vec3::ZERO);
 }
 
 fn animate_directional_light(tracks: &LightTracks, l: &mut DirectionalLight, time: f32) {
-    let colors = (
-        &mut l.ambient,
-        &mut l.diffuse,
-        &mut l.specular,
-        &mut l.intensity,
-    );
-    animate_colors(tracks, colors, time);
+    animate_colors(tracks, l.colors_mut(), time);
     set(&mut l.direction, &tracks.direction, time);
 }
 
 fn animate_spot_light(tracks: &LightTracks, l: &mut SpotLight, time: f32) {
-    let colors = (
-        &mut l.ambient,
-        &mut l.diffuse,
-        &mut l.specular,
-        &mut l.intensity,
-    );
-    animate_colors(tracks, colors, time);
+    animate_colors(tracks, l.colors_mut(), time);
     set(&mut l.position, &tracks.position, time);
     set(&mut l.axis, &tracks.axis, time);
     set(&mut l.half_angle, &tracks.half_angle, time);

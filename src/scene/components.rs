@@ -421,6 +421,11 @@ macro_rules! light_colors {
                     specular: self.specular * self.intensity,
                 }
             }
+
+            /// The three colours and the intensity, for systems that change them in place.
+            pub fn colors_mut(&mut self) -> (&mut Vec3, &mut Vec3, &mut Vec3, &mut f32) {
+                (&mut self.ambient, &mut self.diffuse, &mut self.specular, &mut self.intensity)
+            }
         }
     )*};
 }

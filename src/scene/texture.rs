@@ -244,6 +244,19 @@ struct TextureFields {
     wrap: Wrap,
 }
 
+impl TextureFields {
+    /// Records the map as written (its source file is set by [`record`]).
+    fn record(self) -> TextureSlot {
+        record(TextureRequest {
+            file: self.file,
+            scale: self.scale,
+            offset: self.offset,
+            wrap: self.wrap,
+            source: 0,
+        })
+    }
+}
+
 fn unit_scale() -> Vec2 {
     Vec2::ONE
 }
@@ -299,13 +312,7 @@ impl<'de> Deserialize<'de> for TextureSlot {
             ) -> std::result::Result<TextureSlot, A::Error> {
                 let t =
                     TextureFields::deserialize(serde::de::value::MapAccessDeserializer::new(m))?;
-                Ok(record(TextureRequest {
-                    file: t.file,
-                    scale: t.scale,
-                    offset: t.offset,
-                    wrap: t.wrap,
-                    source: 0,
-                }))
+                Ok(t.record())
             }
             fn visit_enum<A: serde::de::EnumAccess<'de>>(
                 self,
@@ -329,13 +336,7 @@ impl<'de> Deserialize<'de> for TextureSlot {
                 d: D,
             ) -> std::result::Result<TextureSlot, D::Error> {
                 let t = TextureFields::deserialize(d)?;
-                Ok(record(TextureRequest {
-                    file: t.file,
-                    scale: t.scale,
-                    offset: t.offset,
-                    wrap: t.wrap,
-                    source: 0,
-                }))
+                Ok(t.record())
             }
         }
         d.deserialize_any(Visitor)
