@@ -252,6 +252,7 @@ fn bin_seq(prims: &[PrimRef], m: &Mapping, nb: usize, b: &mut Bins) {
 }
 
 /// Outcome of [`split`].
+#[derive(Clone, Copy)]
 enum Split {
     Leaf,
     /// `..mid` go left; bounds of both sides.
@@ -272,32 +273,51 @@ fn median_split(prims: &[PrimRef], p: &Params) -> Split {
 /// splits at multiples of 4).
 const SMALL_SWEEP: usize = 16;
 
+/// Position of each primitive in its stable ascending order of centroids, per axis (lane
+/// `a` = axis `a`; the index breaks ties), from all pairwise comparisons: no data-dependent
+/// branch, unlike a sort. Centroids are finite (the builder takes finite boxes only).
+#[inline(always)]
+fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> [[i32; 4]; SMALL_SWEEP] {
+    let one = f32x4::splat(1.0);
+    let mut rank = [[0i32; 4]; SMALL_SWEEP];
+    for i in 0..n {
+        let ci = centres[i];
+        let mut r = f32x4::ZERO;
+        // j comes before i when its centroid is smaller, or equal with a smaller index
+        for cj in &centres[..i] {
+            r += cj.simd_le(ci) & one;
+        }
+        for cj in &centres[i + 1..n] {
+            r += cj.simd_lt(ci) & one;
+        }
+        rank[i] = r.round_int().to_array();
+    }
+    rank
+}
+
 /// Exact SAH sweep for small nodes (`n <= SMALL_SWEEP`).
+#[inline(never)]
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
     let n = prims.len();
     let shift = p.block.trailing_zeros();
-    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
+    let blocks_of =
+        std::array::from_fn::<f64, { SMALL_SWEEP + 1 }, _>(|k| ((k + p.block - 1) >> shift) as f64);
+    let blocks = |k: usize| blocks_of[k];
     let mut orders = [[0u8; SMALL_SWEEP]; 3];
     let mut best = (f64::INFINITY, 0usize, 0usize);
-    let mut centres = [[0f32; 4]; SMALL_SWEEP];
+    // Order the primitives by centroid along each axis (stable)
+    let mut centres = [f32x4::ZERO; SMALL_SWEEP];
     for (c, pr) in centres.iter_mut().zip(prims.iter()) {
-        *c = centre(pr).to_array();
+        *c = centre(pr);
     }
-    for (a, ord) in orders.iter_mut().enumerate() {
-        // insertion sort by centroid (stable), keys read from the precomputed centres
-        let mut keys = [0f32; SMALL_SWEEP];
-        for i in 0..n {
-            let x = i as u8;
-            let kx = centres[i][a];
-            let mut j = i;
-            while j > 0 && keys[j - 1] > kx {
-                ord[j] = ord[j - 1];
-                keys[j] = keys[j - 1];
-                j -= 1;
-            }
-            ord[j] = x;
-            keys[j] = kx;
+    let ranks = stable_ranks(&centres, n);
+    for (i, r) in ranks[..n].iter().enumerate() {
+        for a in 0..3 {
+            orders[a][r[a] as usize & (SMALL_SWEEP - 1)] = i as u8;
         }
+    }
+    for (a, ord) in orders.iter().enumerate() {
+        // Sweep the split positions: right boxes first, then left boxes
         let mut rcost = [0f64; SMALL_SWEEP];
         let (mut lo, mut hi) = (INF4, NINF4);
         for k in (1..n).rev() {
@@ -345,48 +365,35 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
     Split::Inner(k, info_seq(&prims[..k]), info_seq(&prims[k..]))
 }
 
-/// Decides how to treat a node and reorders its primitives for a split.
-fn split(
-    prims: &mut [PrimRef],
-    ids: &mut [u32],
-    inf: &Info,
-    depth: u32,
-    p: &Params,
-    bins: &mut Bins,
-) -> Split {
-    let n = prims.len();
-    if n <= 1 {
-        return Split::Leaf;
-    }
-    // blocks of `p.block` (a power of two) primitives, without an integer division
-    let shift = p.block.trailing_zeros();
-    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
-    if depth >= MAX_SAH_DEPTH {
-        return median_split(prims, p);
-    }
-    if n <= SMALL_SWEEP {
-        return sweep_split(prims, ids, inf, p);
-    }
-    let nb = bins_for(n);
-    let m = Mapping::new(inf, nb);
-    let scale = m.scale.to_array();
-    if scale[0] == 0.0 && scale[1] == 0.0 && scale[2] == 0.0 {
-        return median_split(prims, p);
-    }
-    if n >= PAR_BINNING {
+/// Fills the first `nb` bins of `bins` with `prims` (over rayon chunks when large).
+#[inline(never)]
+fn bin_node(prims: &[PrimRef], m: &Mapping, nb: usize, bins: &mut Bins) {
+    if prims.len() >= PAR_BINNING {
         let par = prims
             .par_chunks(PAR_BINNING / 4)
             .map(|c| {
                 let mut b = Bins::new();
-                bin_seq(c, &m, nb, &mut b);
+                bin_seq(c, m, nb, &mut b);
                 b
             })
             .reduce(Bins::new, Bins::merge);
         *bins = *par;
     } else {
         bins.reset(nb);
-        bin_seq(prims, &m, nb, bins);
+        bin_seq(prims, m, nb, bins);
     }
+}
+
+/// The binned split of lowest SAH cost over the axes of non-zero `scale`: `(cost, axis,
+/// bin)`, the left side taking bins `..bin`; infinite cost when no split has both sides.
+#[inline(never)]
+fn best_binned_split(
+    bins: &Bins,
+    nb: usize,
+    n: usize,
+    scale: &[f32; 4],
+    blocks: impl Fn(usize) -> f64,
+) -> (f64, usize, usize) {
     let mut best = (f64::INFINITY, 0usize, 0usize);
     for a in 0..3 {
         if scale[a] == 0.0 {
@@ -419,29 +426,24 @@ fn split(
             }
         }
     }
-    if !best.0.is_finite() {
-        return median_split(prims, p);
-    }
-    if n <= p.max_leaf {
-        let parea = area(inf.lo, inf.hi);
-        let leaf = blocks(n) * p.isect_cost as f64;
-        let sah = if parea > 0.0 {
-            p.trav_cost as f64 + p.isect_cost as f64 * best.0 / parea
-        } else {
-            f64::INFINITY
-        };
-        if leaf <= sah {
-            return Split::Leaf;
-        }
-    }
-    let (_, a, k) = best;
-    let k = k as i32;
-    // In-place partition of both arrays (Hoare: each primitive is classified once and
-    // only misplaced pairs are swapped), with the bounds of both sides
+    best
+}
+
+/// Reorders `prims` / `ids` so that those whose bin on axis `a` is below `k` come first
+/// (Hoare: each primitive is classified once and only misplaced pairs are swapped).
+/// Returns the count of the left side and the bounds of both sides.
+#[inline(never)]
+fn partition(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+) -> (usize, Info, Info) {
     let goes_left = |pr: &PrimRef| m.bin(pr)[a] < k;
     let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
     let mut i = 0;
-    let mut j = n;
+    let mut j = prims.len();
     loop {
         while i < j && goes_left(&prims[i]) {
             li.grow(&prims[i]);
@@ -462,15 +464,69 @@ fn split(
         i += 1;
         j -= 1;
     }
-    if i == 0 || i == n {
+    (i, li, ri)
+}
+
+/// Decides how to treat a node and reorders its primitives for a split.
+fn split(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    inf: &Info,
+    depth: u32,
+    p: &Params,
+    bins: &mut Bins,
+) -> Split {
+    let n = prims.len();
+    if n <= 1 {
+        return Split::Leaf;
+    }
+    // blocks of `p.block` (a power of two) primitives, without an integer division
+    let shift = p.block.trailing_zeros();
+    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
+    if depth >= MAX_SAH_DEPTH {
+        return median_split(prims, p);
+    }
+    if n <= SMALL_SWEEP {
+        return sweep_split(prims, ids, inf, p);
+    }
+    // Bin the centroids
+    let nb = bins_for(n);
+    let m = Mapping::new(inf, nb);
+    let scale = m.scale.to_array();
+    if scale[0] == 0.0 && scale[1] == 0.0 && scale[2] == 0.0 {
+        return median_split(prims, p);
+    }
+    bin_node(prims, &m, nb, bins);
+    // Choose the split of lowest cost, or a leaf when that is cheaper
+    let best = best_binned_split(bins, nb, n, &scale, blocks);
+    if !best.0.is_finite() {
+        return median_split(prims, p);
+    }
+    if n <= p.max_leaf {
+        let parea = area(inf.lo, inf.hi);
+        let leaf = blocks(n) * p.isect_cost as f64;
+        let sah = if parea > 0.0 {
+            p.trav_cost as f64 + p.isect_cost as f64 * best.0 / parea
+        } else {
+            f64::INFINITY
+        };
+        if leaf <= sah {
+            return Split::Leaf;
+        }
+    }
+    // Partition the primitives
+    let (_, a, k) = best;
+    let (mid, li, ri) = partition(prims, ids, &m, a, k as i32);
+    if mid == 0 || mid == n {
         median_split(prims, p)
     } else {
-        Split::Inner(i, li, ri)
+        Split::Inner(mid, li, ri)
     }
 }
 
 /// A binary node of the SAH tree whose split is decided: primitives `start .. start + n`
 /// of the slice being built, their bounds, binary depth and split.
+#[derive(Clone, Copy)]
 struct Cand {
     start: usize,
     n: usize,
@@ -518,37 +574,47 @@ impl Cand {
 
 /// The children of a wide node: from the binary split of `root`, the interior child of
 /// largest surface area is replaced by its two children until there are `WIDTH` (or only
-/// leaves), keeping the children in tree order. `split_pair` decides the splits of two
-/// new children (on disjoint ranges, so it may run them in parallel).
+/// leaves), keeping the children in tree order. They are appended to `out` (a scratch
+/// stack reused by the whole subtree, so no node allocates). `split_pair` decides the
+/// splits of two new children (on disjoint ranges, so it may run them in parallel).
 fn wide_children(
     root: Cand,
+    out: &mut Vec<Cand>,
     mut split_pair: impl FnMut(&Cand, usize, Info, Info) -> (Cand, Cand),
-) -> Vec<Cand> {
-    let mut ch: Vec<Cand> = Vec::with_capacity(WIDTH);
-    ch.push(root);
-    while ch.len() < WIDTH {
+) {
+    let base = out.len();
+    // surface areas of the children, in the same order (negative for leaves)
+    let mut areas = [0f64; WIDTH];
+    let area_of = |c: &Cand| {
+        if c.is_leaf() {
+            -1.0
+        } else {
+            area(c.inf.lo, c.inf.hi)
+        }
+    };
+    areas[0] = area_of(&root);
+    out.push(root);
+    for len in 1..WIDTH {
         // Find the interior child with the largest surface area
         let mut best = None;
         let mut best_area = -1.0;
-        for (k, c) in ch.iter().enumerate() {
-            if !c.is_leaf() {
-                let a = area(c.inf.lo, c.inf.hi);
-                if a > best_area {
-                    best_area = a;
-                    best = Some(k);
-                }
+        for (k, &a) in areas[..len].iter().enumerate() {
+            if a > best_area {
+                best_area = a;
+                best = Some(k);
             }
         }
         let Some(k) = best else { break };
         // Replace it by its two children, in place
-        let Split::Inner(mid, li, ri) = ch[k].split else {
+        let Split::Inner(mid, li, ri) = out[base + k].split else {
             unreachable!("only interior children are opened")
         };
-        let (l, r) = split_pair(&ch[k], mid, li, ri);
-        ch[k] = l;
-        ch.insert(k + 1, r);
+        let (l, r) = split_pair(&out[base + k], mid, li, ri);
+        areas.copy_within(k + 1..len, k + 2);
+        (areas[k], areas[k + 1]) = (area_of(&l), area_of(&r));
+        out[base + k] = l;
+        out.insert(base + k + 1, r);
     }
-    ch
 }
 
 /// A wide node over `ch` (boxes, axis; child references left `EMPTY`).
@@ -590,6 +656,13 @@ struct Piece {
     leaves: Vec<(u32, u32)>,
 }
 
+/// Per-thread scratch of a sequential subtree build: the bins, and a stack of the children
+/// being built (each wide node pushes its children and pops them when done).
+struct Scratch {
+    bins: Box<Bins>,
+    cands: Vec<Cand>,
+}
+
 /// Builds the subtree of `c` (primitives of `prims`, which starts at global index
 /// `offset`) into `piece`, on this thread. Returns its local reference.
 fn build_seq(
@@ -598,7 +671,7 @@ fn build_seq(
     offset: usize,
     c: Cand,
     p: &Params,
-    bins: &mut Bins,
+    scratch: &mut Scratch,
     piece: &mut Piece,
 ) -> u32 {
     if c.is_leaf() {
@@ -606,18 +679,22 @@ fn build_seq(
         return LEAF_BIT | (piece.leaves.len() - 1) as u32;
     }
     // Choose the children, then build them in tree order
-    let ch = wide_children(c, |c, mid, li, ri| {
+    let base = scratch.cands.len();
+    let bins = &mut scratch.bins;
+    wide_children(c, &mut scratch.cands, |c, mid, li, ri| {
         let d = c.depth + 1;
         let l = Cand::new(prims, ids, c.start, mid, d, li, p, bins);
         let r = Cand::new(prims, ids, c.start + mid, c.n - mid, d, ri, p, bins);
         (l, r)
     });
     let idx = piece.nodes.len();
-    piece.nodes.push(wide_node(&ch));
-    for (k, c) in ch.into_iter().enumerate() {
-        let r = build_seq(prims, ids, offset, c, p, bins, piece);
+    piece.nodes.push(wide_node(&scratch.cands[base..]));
+    for k in 0..scratch.cands.len() - base {
+        let c = scratch.cands[base + k];
+        let r = build_seq(prims, ids, offset, c, p, scratch, piece);
         set_child(&mut piece.nodes[idx], k, r);
     }
+    scratch.cands.truncate(base);
     idx as u32
 }
 
@@ -633,11 +710,16 @@ enum Top {
 fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: &Params) -> Top {
     if c.n < PAR_SUBTREE || c.is_leaf() {
         let mut piece = Piece::default();
-        let r = build_seq(prims, ids, offset, c, p, &mut Bins::new(), &mut piece);
+        let mut scratch = Scratch {
+            bins: Bins::new(),
+            cands: Vec::with_capacity(8 * WIDTH),
+        };
+        let r = build_seq(prims, ids, offset, c, p, &mut scratch, &mut piece);
         return Top::Piece(piece, r);
     }
     // Choose the children, splitting each opened pair on two threads
-    let ch = wide_children(c, |c, mid, li, ri| {
+    let mut ch = Vec::with_capacity(WIDTH);
+    wide_children(c, &mut ch, |c, mid, li, ri| {
         let d = c.depth + 1;
         let (pl, pr) = prims[c.start..c.start + c.n].split_at_mut(mid);
         let (il, ir) = ids[c.start..c.start + c.n].split_at_mut(mid);
