@@ -457,7 +457,8 @@ impl TriangleBvh {
         let mut wr = None;
         let mut best = Closest::new(ray.t_max);
         let mut cull = cull_of(ray.t_max);
-        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
+        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
+            |r, c| {
             let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
             for b in self.leaf(r) {
                 *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
@@ -473,7 +474,8 @@ impl TriangleBvh {
         let mut wr = None;
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
+        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
+            |r, _| {
             let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
             hit = self
                 .leaf(r)
@@ -507,6 +509,7 @@ impl TriangleBvh {
                 &pr,
                 group,
                 &mut cull,
+                #[inline(always)]
                 |r, lanes, cull| {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     for b in self.leaf(r) {
@@ -551,6 +554,7 @@ impl TriangleBvh {
                 &pr,
                 group,
                 &mut cull,
+                #[inline(always)]
                 |r, lanes, cull| {
                     let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
                     let mut m = 0;

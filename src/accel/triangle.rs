@@ -51,6 +51,22 @@ impl WoopRay {
     }
 }
 
+/// The axis permutation `k` as indices. They are below 3 already; the `min` tells the
+/// compiler so, which removes the bounds checks of the nine permuted vertex loads of every
+/// leaf test.
+#[inline(always)]
+pub(crate) fn axes(k: [u8; 3]) -> [usize; 3] {
+    k.map(|a| usize::from(a).min(2))
+}
+
+impl WoopRay {
+    /// [`axes`] of this ray.
+    #[inline(always)]
+    pub fn axes(&self) -> [usize; 3] {
+        axes(self.k)
+    }
+}
+
 /// Recomputes the three edge functions in double precision (paper, fig. 6).
 #[inline(never)]
 #[cold]
@@ -236,7 +252,7 @@ pub(crate) fn woop1(
     v1: [f32; 3],
     v2: [f32; 3],
 ) -> Option<(f32, f32, f32)> {
-    let [kx, ky, kz] = r.k.map(usize::from);
+    let [kx, ky, kz] = r.axes();
     let [ox, oy, oz] = r.org;
     let rel = [
         v0[kx] - ox,
@@ -288,7 +304,7 @@ impl TriBlock {
 /// barycentrics of the accepted one.
 #[inline(always)]
 pub(crate) fn woop4(r: &WoopRay, b: &TriBlock) -> (u32, f32x4, f32x4, f32x4, f32x4) {
-    let k = r.k.map(usize::from);
+    let k = r.axes();
     let rel = std::array::from_fn(|c| b.v[3 * (c / 3) + k[c % 3]] - f32x4::splat(r.org[c % 3]));
     let [sx, sy, sz] = r.s.map(f32x4::splat);
     woop_lanes(&rel, sx, sy, sz)
@@ -372,7 +388,7 @@ impl WoopRay8 {
     /// `[v0x', v0y', v0z', v1x', ...]` (shared by all lanes and slots of one test).
     #[inline(always)]
     pub fn relative(&self, b: &TriBlock) -> [f32x4; 9] {
-        let k = self.k.map(usize::from);
+        let k = axes(self.k);
         std::array::from_fn(|c| b.v[3 * (c / 3) + k[c % 3]] - f32x4::splat(self.org[c % 3]))
     }
 }
