@@ -173,6 +173,17 @@ impl PacketWoop {
     }
 }
 
+/// The value in `o`, made by `make` on first use. Unlike `Option::get_or_insert_with`, never
+/// left out of line (which would compile `make` for the baseline target inside the AVX2
+/// queries).
+#[inline(always)]
+fn get_or_make<T>(o: &mut Option<T>, make: impl FnOnce() -> T) -> &mut T {
+    match o {
+        Some(v) => v,
+        None => o.insert(make()),
+    }
+}
+
 /// Most 4-triangle blocks in one leaf (2 and 4 were measured: less memory, but
 /// slower packets, see `docs/benchmarks.md`).
 const MAX_LEAF_BLOCKS: usize = 1;
@@ -459,7 +470,7 @@ impl TriangleBvh {
         let mut cull = cull_of(ray.t_max);
         traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
             |r, c| {
-            let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
+            let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
             for b in self.leaf(r) {
                 *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
             }
@@ -476,11 +487,14 @@ impl TriangleBvh {
         let mut hit = false;
         traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
             |r, _| {
-            let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
-            hit = self
-                .leaf(r)
-                .iter()
-                .any(|b| leaf_any(b, wr, ray.t_min, ray.t_max, filter));
+            let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+            // a plain loop: `Iterator::any` stayed a separate (baseline) function
+            for b in self.leaf(r) {
+                if leaf_any(b, wr, ray.t_min, ray.t_max, filter) {
+                    hit = true;
+                    break;
+                }
+            }
             hit
         });
         hit
@@ -511,7 +525,7 @@ impl TriangleBvh {
                 &mut cull,
                 #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
+                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
                     for b in self.leaf(r) {
                         leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
                     }
@@ -556,7 +570,7 @@ impl TriangleBvh {
                 &mut cull,
                 #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
+                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
                     let mut m = 0;
                     for b in self.leaf(r) {
                         m |= leaf_any_packet::<I, F>(b, pw, rays, lanes & !m, filter);
