@@ -399,15 +399,21 @@ fn single_lanes<I: Isa, L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
         m &= m - 1;
         let mut c = cull[l];
         let nr = pr.single(l);
-        traverse_with::<I, true, _>(nodes, start, &nr, &mut c, #[inline(always)]
-        |r, c| {
-            let saved = cull[l];
-            cull[l] = *c;
-            leaf(r, 1 << l, cull);
-            *c = cull[l];
-            cull[l] = saved;
-            *c == f32::NEG_INFINITY
-        });
+        traverse_with::<I, true, _>(
+            nodes,
+            start,
+            &nr,
+            &mut c,
+            #[inline(always)]
+            |r, c| {
+                let saved = cull[l];
+                cull[l] = *c;
+                leaf(r, 1 << l, cull);
+                *c = cull[l];
+                cull[l] = saved;
+                *c == f32::NEG_INFINITY
+            },
+        );
         cull[l] = c;
     }
 }

@@ -468,14 +468,20 @@ impl TriangleBvh {
         let mut wr = None;
         let mut best = Closest::new(ray.t_max);
         let mut cull = cull_of(ray.t_max);
-        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
+        traverse_with::<I, true, _>(
+            &self.nodes,
+            self.root,
+            &nr,
+            &mut cull,
+            #[inline(always)]
             |r, c| {
-            let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
-            for b in self.leaf(r) {
-                *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
-            }
-            false
-        });
+                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                for b in self.leaf(r) {
+                    *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
+                }
+                false
+            },
+        );
         best.hit()
     }
 
@@ -485,18 +491,24 @@ impl TriangleBvh {
         let mut wr = None;
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, #[inline(always)]
+        traverse_with::<I, false, _>(
+            &self.nodes,
+            self.root,
+            &nr,
+            &mut cull,
+            #[inline(always)]
             |r, _| {
-            let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
-            // a plain loop: `Iterator::any` stayed a separate (baseline) function
-            for b in self.leaf(r) {
-                if leaf_any(b, wr, ray.t_min, ray.t_max, filter) {
-                    hit = true;
-                    break;
+                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                // a plain loop: `Iterator::any` stayed a separate (baseline) function
+                for b in self.leaf(r) {
+                    if leaf_any(b, wr, ray.t_min, ray.t_max, filter) {
+                        hit = true;
+                        break;
+                    }
                 }
-            }
-            hit
-        });
+                hit
+            },
+        );
         hit
     }
 
