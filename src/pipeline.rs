@@ -156,14 +156,14 @@ pub fn render_still(
     let setup = started.elapsed();
 
     // Size the film: only what the outputs read is kept for the whole frame
-    // (a float format reads the linear beauty: the sum of the term slots)
+    // (a float format reads the linear beauty, kept as one buffer, not as the term slots)
     let mut spec = film_spec(
         &settings,
         request.terms.is_some(),
         request.aov.is_some(),
         None,
     );
-    spec.terms |= format.is_float();
+    spec.linear |= format.is_float();
     check_film_memory(&spec, 1, &settings, flat.lights.names.len(), request)?;
     let mut renderer = render::Renderer::new(request.render);
     let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
@@ -198,7 +198,7 @@ pub fn render_still(
             if keep_rows {
                 film::output::write_rgb8(out, format, width, height, &rgb)?;
             } else {
-                film::output::write_linear(out, format, width, height, &film.beauty())?;
+                film::output::write_linear(out, format, width, height, &film.beauty_linear())?;
             }
             stats
         };
@@ -376,6 +376,7 @@ pub fn film_spec(settings: &Settings, terms: bool, aov: bool, rgb8: Option<Encod
         terms: terms || aov,
         split: aov || (terms && settings.mode == Mode::Trace),
         aovs: aov,
+        linear: false,
         rgb8,
     }
 }

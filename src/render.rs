@@ -258,6 +258,7 @@ struct Targets<'a> {
     normal: Disjoint<'a, Vec3>,
     albedo: Disjoint<'a, Vec3>,
     object: Disjoint<'a, u32>,
+    linear: Disjoint<'a, Vec3>,
     rgb8: Disjoint<'a, u8>,
     rgb8_encoding: Encoding,
 }
@@ -372,6 +373,7 @@ impl Renderer {
             normal: Disjoint::new(&mut film.normal),
             albedo: Disjoint::new(&mut film.albedo),
             object: Disjoint::new(&mut film.object),
+            linear: Disjoint::new(&mut film.linear),
             rgb8: Disjoint::new(&mut film.rgb8),
             rgb8_encoding: film.rgb8_encoding,
         };
@@ -523,6 +525,7 @@ fn store_tile(
     let keep_terms = !targets.terms.is_empty();
     let keep_split = !targets.reflected.is_empty();
     let keep_aovs = !targets.depth.is_empty();
+    let keep_linear = !targets.linear.is_empty();
     let keep_rgb8 = !targets.rgb8.is_empty();
     for ty in 0..h {
         for tx in 0..w {
@@ -545,12 +548,15 @@ fn store_tile(
                 targets.normal.write(global, tile.normal[local]);
                 targets.albedo.write(global, tile.albedo[local]);
             }
-            if !keep_rgb8 && band.is_none() {
+            if !keep_linear && !keep_rgb8 && band.is_none() {
                 continue;
             }
             let mut beauty = Vec3::ZERO;
             for &v in terms {
                 beauty += v;
+            }
+            if keep_linear {
+                targets.linear.write(global, beauty);
             }
             if keep_rgb8 {
                 let rgb = encode_pixel(beauty, targets.rgb8_encoding);

@@ -976,6 +976,7 @@ fn incremental_extraction_renders_the_same_bytes_as_a_full_rebuild() {
         terms: true,
         split: true,
         aovs: true,
+        linear: false,
         rgb8: Some(settings.encoding),
     };
     let render = |flat: &FlatScene| {

@@ -90,6 +90,7 @@ fn a_film_keeps_exactly_the_buffers_its_spec_asks_for_with_the_same_values() {
         terms: true,
         split: false,
         aovs: false,
+        linear: true,
         rgb8: Some(Encoding::Srgb),
     };
     let mut film = Film::with_spec(0, 0, Vec::new(), &terms_only);
@@ -108,11 +109,39 @@ fn a_film_keeps_exactly_the_buffers_its_spec_asks_for_with_the_same_values() {
         encode_rgb8(&full.beauty(), Encoding::Srgb),
         "the kept 8-bit beauty is the encoded sum of the slots"
     );
+    assert!(
+        bits(&film.linear) == bits(&full.beauty()),
+        "the kept linear beauty is the sum of the slots bit for bit"
+    );
     assert_eq!(
         *film.beauty_rgb8(Encoding::Direct),
         encode_rgb8(&full.beauty(), Encoding::Direct),
         "another encoding is computed from the terms"
     );
+}
+
+/// The bit patterns of a buffer (so that `==` tells bit-identical, NaN and -0 included).
+fn bits(v: &[glam::Vec3]) -> Vec<[u32; 3]> {
+    v.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+}
+
+#[test]
+fn a_float_output_keeps_the_linear_beauty_and_no_term_slot() {
+    // What `-o out.exr` asks for: one linear buffer, equal to the slots' sum of a full film.
+    let scene = flat_at("trace-showcase.ron", Mode::Trace, 61, 35, 2);
+    let (full, _) = feny::render::render(&scene, &RenderOptions::default(), None);
+    let linear_only = FilmSpec {
+        linear: true,
+        ..FilmSpec::BEAUTY_STREAM
+    };
+    let mut film = Film::with_spec(0, 0, Vec::new(), &linear_only);
+    Renderer::new(RenderOptions::default()).render_into(&scene, &linear_only, &mut film, None);
+    assert_eq!(film.spec(), linear_only);
+    assert!(film.terms.is_empty() && film.reflected.is_empty() && film.depth.is_empty());
+    assert_eq!(film.linear.len(), 61 * 35);
+    assert!(bits(&film.beauty_linear()) == bits(&full.beauty()));
+    assert!(bits(&full.beauty_linear()) == bits(&full.beauty()));
+    assert_eq!(linear_only.bytes_per_pixel(3), 12);
 }
 
 #[test]

@@ -42,6 +42,9 @@ pub struct Film {
     pub albedo: Vec<Vec3>,
     /// First-hit entity index (first sample; `u32::MAX` on a miss).
     pub object: Vec<u32>,
+    /// The beauty image in linear float RGB, the sum of the slots (empty unless a [`FilmSpec`]
+    /// asks for it: what a float output format such as EXR reads, without the slots).
+    pub linear: Vec<Vec3>,
     /// The beauty image as 8-bit RGB in `rgb8_encoding` (empty unless a [`FilmSpec`] asks for
     /// it; a sequence keeps it so a writer thread can encode the frame while the next renders).
     pub rgb8: Vec<u8>,
@@ -59,6 +62,8 @@ pub struct FilmSpec {
     pub split: bool,
     /// Depth, normal, albedo and object id.
     pub aovs: bool,
+    /// The beauty image as linear float RGB (for `.exr` and `.hdr` output).
+    pub linear: bool,
     /// The beauty image as encoded 8-bit RGB.
     pub rgb8: Option<Encoding>,
 }
@@ -69,6 +74,7 @@ impl FilmSpec {
         terms: false,
         split: false,
         aovs: false,
+        linear: false,
         rgb8: None,
     };
 
@@ -79,6 +85,7 @@ impl FilmSpec {
             terms: true,
             split: true,
             aovs: true,
+            linear: false,
             rgb8: None,
         }
     }
@@ -96,6 +103,9 @@ impl FilmSpec {
         if self.aovs {
             // depth (f32), normal, albedo, object id (u32)
             bytes += 4 + 2 * vec3 + 4;
+        }
+        if self.linear {
+            bytes += vec3;
         }
         if self.rgb8.is_some() {
             bytes += 3;
@@ -142,6 +152,7 @@ impl Film {
             normal: vec![Vec3::ZERO; keep(spec.aovs)],
             albedo: vec![Vec3::ZERO; keep(spec.aovs)],
             object: vec![u32::MAX; keep(spec.aovs)],
+            linear: vec![Vec3::ZERO; keep(spec.linear)],
             rgb8: vec![0; keep(spec.rgb8.is_some()) * 3],
             rgb8_encoding: spec.rgb8.unwrap_or(Encoding::Direct),
         }
@@ -153,6 +164,7 @@ impl Film {
             terms: !self.terms.is_empty(),
             split: !self.reflected.is_empty(),
             aovs: !self.depth.is_empty(),
+            linear: !self.linear.is_empty(),
             rgb8: (!self.rgb8.is_empty()).then_some(self.rgb8_encoding),
         }
     }
@@ -178,6 +190,16 @@ impl Film {
             std::borrow::Cow::Borrowed(&self.rgb8)
         } else {
             std::borrow::Cow::Owned(encode_rgb8(&self.beauty(), encoding))
+        }
+    }
+
+    /// The beauty image in linear float RGB: the kept `linear` buffer, else the sum of the slots
+    /// (the same values: both add the slots in slot order).
+    pub fn beauty_linear(&self) -> std::borrow::Cow<'_, [Vec3]> {
+        if self.linear.is_empty() {
+            std::borrow::Cow::Owned(self.beauty())
+        } else {
+            std::borrow::Cow::Borrowed(&self.linear)
         }
     }
 

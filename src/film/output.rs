@@ -65,7 +65,8 @@ impl ImageFormat {
     }
 
     /// Full-frame bytes the writer holds besides the film, per pixel: the encoded 8-bit frame
-    /// (PNG streams and holds none), or the float beauty plus the encoder's copy.
+    /// (PNG streams and holds none), or the float bytes plus the encoder's copy (the float
+    /// beauty itself is a film buffer, [`super::FilmSpec::linear`]).
     pub fn buffer_bytes_per_pixel(self) -> u64 {
         match self {
             ImageFormat::Png => 0,
@@ -122,21 +123,23 @@ pub fn write_linear<W: Write + Seek + Send>(
         return write_rgb8(out, format, width, height, &rgb);
     }
     // NaN never reaches a file: it would poison every filter that reads the image.
-    let floats: Vec<f32> = pixels
-        .iter()
-        .flat_map(|p| p.to_array())
-        .map(|c| if c.is_nan() { 0.0 } else { c })
-        .collect();
-    let bytes: Vec<u8> = floats.iter().flat_map(|c| c.to_ne_bytes()).collect();
+    let finite = |c: f32| if c.is_nan() { 0.0 } else { c };
     let color = image::ExtendedColorType::Rgb32F;
     let result = match format {
-        ImageFormat::Exr => image::codecs::openexr::OpenExrEncoder::new(out)
-            .write_image(&bytes, width, height, color),
+        ImageFormat::Exr => {
+            let bytes: Vec<u8> = pixels
+                .iter()
+                .flat_map(|p| p.to_array())
+                .flat_map(|c| finite(c).to_ne_bytes())
+                .collect();
+            image::codecs::openexr::OpenExrEncoder::new(out)
+                .write_image(&bytes, width, height, color)
+        }
         _ => {
             // Radiance RGBE holds no negative values.
-            let rgb: Vec<image::Rgb<f32>> = floats
-                .chunks_exact(3)
-                .map(|c| image::Rgb([c[0].max(0.0), c[1].max(0.0), c[2].max(0.0)]))
+            let rgb: Vec<image::Rgb<f32>> = pixels
+                .iter()
+                .map(|p| image::Rgb(p.to_array().map(|c| finite(c).max(0.0))))
                 .collect();
             image::codecs::hdr::HdrEncoder::new(out).encode(&rgb, width as usize, height as usize)
         }
