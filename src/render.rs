@@ -587,7 +587,6 @@ fn render_tile(
     tile.reset(n, slots);
     // Reading the clock around every packet costs a few percent: only for `--stats`.
     let timing = shade::detailed_timing();
-    let top_level_packets = options.packets && trace::packets_pay(scene);
     let camera = &scene.camera;
     let origin = camera.origin();
     let mut hits = [None::<SceneHit>; PACKET_LANES];
@@ -624,7 +623,11 @@ fn render_tile(
                 packet.active = active;
                 // Find their closest hits.
                 let t0 = timing.then(Instant::now);
-                trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets);
+                if options.packets {
+                    trace::intersect_packet(scene, &packet, &mut hits);
+                } else {
+                    trace::intersect_each(scene, &packet, &mut hits);
+                }
                 let t1 = timing.then(Instant::now);
                 if let (Some(t0), Some(t1)) = (t0, t1) {
                     tile.stats.primary_time += t1 - t0;
@@ -656,7 +659,6 @@ fn render_tile(
                         active,
                         &mut targets,
                         &mut tile.secondary,
-                        top_level_packets,
                         &mut tile.stats.rays,
                     );
                 } else {

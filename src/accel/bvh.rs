@@ -69,6 +69,12 @@ impl Bvh {
 
     kernel_accessors!();
 
+    /// The nodes and the root reference, for traversals written outside `accel` (the
+    /// packet top level of `trace::tlas`).
+    pub(crate) fn tree(&self) -> (&[Node], u32) {
+        (&self.nodes, self.root)
+    }
+
     /// Updates the node boxes for moved items (same item count and order as the
     /// build; a `boxes` slice of another length leaves the tree unchanged).
     /// The tree topology is kept, so its quality degrades with large motions.

@@ -32,11 +32,11 @@
 #![allow(clippy::needless_range_loop)] // index loops over SIMD lanes and axes read clearer here
 
 mod brute_impl;
-mod build;
+pub(crate) mod build;
 mod bvh;
-mod isa;
-mod node;
-mod traverse;
+pub(crate) mod isa;
+pub(crate) mod node;
+pub(crate) mod traverse;
 mod tri_bvh;
 mod triangle;
 

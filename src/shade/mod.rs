@@ -562,15 +562,13 @@ pub struct SecondaryPackets {
 /// [`shade_prepared`] lane by lane (the same terms added to the same slots in the same order),
 /// but traces the reflected and refracted rays as packets where at least
 /// [`SECONDARY_PACKET_LANES`] lanes spawn one, shading their hits 8 at a time with shadow
-/// packets, down to the scene's depth. `top_level_packets` is [`trace::packets_pay`]. Returns
-/// the lanes' AOVs.
+/// packets, down to the scene's depth. Returns the lanes' AOVs.
 pub fn shade_packet(
     scene: &FlatScene,
     prep: &PacketShading,
     active: u8,
     targets: &mut PacketTargets,
     deeper: &mut SecondaryPackets,
-    top_level_packets: bool,
     counts: &mut RayCounts,
 ) -> [FirstHit; 8] {
     let mut first = [FirstHit::default(); 8];
@@ -593,7 +591,6 @@ pub fn shade_packet(
             0,
             targets,
             &mut deeper.levels[..levels],
-            top_level_packets,
             counts,
         );
     }
@@ -619,7 +616,6 @@ fn follow_packet(
     depth: u32,
     targets: &mut PacketTargets,
     below: &mut [PacketShading],
-    top_level_packets: bool,
     counts: &mut RayCounts,
 ) {
     let Some((next, rest)) = below.split_first_mut() else {
@@ -685,7 +681,7 @@ fn follow_packet(
         counts.secondary_in_packets += u64::from(lanes.count_ones());
         let mut hits = [None; 8];
         timed(&mut counts.secondary_time, || {
-            trace::intersect_packet_as(scene, &packet, &mut hits, top_level_packets)
+            trace::intersect_packet(scene, &packet, &mut hits)
         });
         prepare_packet(scene, &rays, &hits, lanes, true, next, counts);
         // Each lane's local terms at its hit (the background on a miss), then the next bounce.
@@ -697,16 +693,7 @@ fn follow_packet(
             }
         }
         if depth + 1 < scene.settings.max_depth {
-            follow_packet(
-                scene,
-                next,
-                &child_paths,
-                depth + 1,
-                targets,
-                rest,
-                top_level_packets,
-                counts,
-            );
+            follow_packet(scene, next, &child_paths, depth + 1, targets, rest, counts);
         }
     }
 }

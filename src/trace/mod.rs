@@ -6,6 +6,9 @@
 //! hits: both run the same per-lane arithmetic.
 
 pub mod shapes;
+pub mod tlas;
+
+use std::sync::atomic::{AtomicU32, Ordering};
 
 use glam::Vec3;
 use wide::f32x8;
@@ -14,6 +17,7 @@ use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::texture::keeps_hit;
 use crate::flat::{FlatScene, Object, ObjectShape};
 use shapes::{Hits8, Rays8};
+pub use tlas::TopLevelCounts;
 
 /// The nearest hit of a ray in the scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -290,108 +294,166 @@ pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
 /// At most this many active lanes reaching a mesh instance trace it as single rays.
 pub const SINGLE_RAY_THRESHOLD: u32 = 2;
 
-/// Scenes with more mesh instances than this trace camera rays one at a time: closest-first
-/// single rays through the top level cull overlapping instances far better than the packet
-/// traversal (1,000 overlapping bunny instances, 1280×720, 2 threads: 1.3 s single rays, 3.2 s
-/// packets), while spheres, boxes and planes gain from packets (the 56-object gallery: 2.2 s
-/// packets, 2.8 s single rays). The hits are the same either way.
-pub const PACKET_MESH_INSTANCE_LIMIT: usize = 16;
+static MESH_PACKET_LANES: AtomicU32 = AtomicU32::new(SINGLE_RAY_THRESHOLD + 1);
 
-/// Whether camera packets pay in this scene (see [`PACKET_MESH_INSTANCE_LIMIT`]).
-pub fn packets_pay(scene: &FlatScene) -> bool {
-    scene.objects[..scene.first_plane]
-        .iter()
-        .filter(|o| matches!(o.shape, ObjectShape::Mesh { .. }))
-        .nth(PACKET_MESH_INSTANCE_LIMIT)
-        .is_none()
+/// Sets the least number of lanes reaching a mesh instance for which they go through its BVH
+/// as one packet (process-wide, for benchmarks; default `SINGLE_RAY_THRESHOLD + 1`; 9 or
+/// more: never). The hits do not depend on it.
+pub fn set_mesh_packet_lanes(lanes: u32) {
+    MESH_PACKET_LANES.store(lanes, Ordering::Relaxed);
+}
+
+/// Closest hits of the `lanes` of `packet` with object `item` of the top level, shrinking
+/// `t_max` and recording the hit of every lane that hits: a mesh instance reached by more than
+/// [`SINGLE_RAY_THRESHOLD`] lanes is traced through its BVH as a packet, in object space;
+/// anything else goes through [`intersect_lanes`].
+#[allow(
+    clippy::needless_range_loop,
+    reason = "a lane indexes several SoA arrays at once"
+)]
+#[inline]
+fn enter_object(
+    scene: &FlatScene,
+    item: u32,
+    origins: &Rays8,
+    packet: &mut RayPacket,
+    lanes: u8,
+    hits: &mut [Option<SceneHit>; 8],
+) {
+    let object = &scene.objects[item as usize];
+    // A packet pays off only when enough of its lanes reach the object (Embree's hybrid
+    // traversal switches to single rays below a threshold the same way).
+    let ObjectShape::Mesh { mesh } = object.shape else {
+        return intersect_lanes(scene, item, origins, packet, lanes, hits);
+    };
+    if lanes.count_ones() < MESH_PACKET_LANES.load(Ordering::Relaxed) {
+        return intersect_lanes(scene, item, origins, packet, lanes, hits);
+    }
+    // Whole packet through the mesh's BVH, in object space.
+    let mut local = *packet;
+    local.active = lanes;
+    if !object.identity {
+        for l in 0..PACKET_LANES {
+            if lanes & (1 << l) != 0 {
+                let r = to_object(object, &lane(packet, l));
+                set_lane(&mut local, l, &r);
+            }
+        }
+    }
+    let mut found = HitPacket::default();
+    let bvh = &scene.meshes[mesh as usize].bvh;
+    if object.cuts_out {
+        bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
+            keeps_hit(scene, object, p, u, v)
+        });
+    } else {
+        bvh.intersect_packet(&local, &mut found);
+    }
+    for l in 0..PACKET_LANES {
+        if lanes & (1 << l) != 0 && found.prim[l] != u32::MAX && found.t[l] < packet.t_max[l] {
+            packet.t_max[l] = found.t[l];
+            hits[l] = Some(SceneHit {
+                t: found.t[l],
+                object: item,
+                prim: found.prim[l],
+                u: found.u[l],
+                v: found.v[l],
+            });
+        }
+    }
 }
 
 /// Closest hits of up to 8 rays (lanes set in `rays.active`); `hits[l]` is `None` for misses
 /// and inactive lanes. Identical to calling [`intersect`] per lane.
 ///
-/// Where [`packets_pay`], the top level is traversed as a packet with an active mask; the
-/// lanes reaching an analytic object are tested 8 at a time ([`shapes::sphere8`] and its
-/// siblings), those reaching a mesh instance go through its BVH as a packet when more than
-/// [`SINGLE_RAY_THRESHOLD`] do. Otherwise each lane is traced alone.
+/// The top level is traversed as a packet ([`tlas`]: each lane enters only the objects its own
+/// ray reaches before its own closest hit, nearest first); the lanes reaching an analytic
+/// object are tested 8 at a time ([`shapes::sphere8`] and its siblings), those reaching a mesh
+/// instance go through its BVH as a packet when more than [`SINGLE_RAY_THRESHOLD`] do.
 pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
-    intersect_packet_as(scene, rays, hits, packets_pay(scene));
-}
-
-/// [`intersect_packet`] with the answer of [`packets_pay`] already known (`packets`: trace the
-/// top level as a packet; false: lane by lane). The hits are the same either way.
-#[allow(
-    clippy::needless_range_loop,
-    reason = "a lane indexes several SoA arrays at once"
-)]
-pub fn intersect_packet_as(
-    scene: &FlatScene,
-    rays: &RayPacket,
-    hits: &mut [Option<SceneHit>; 8],
-    packets: bool,
-) {
-    if !packets {
-        for l in 0..PACKET_LANES {
-            hits[l] = if rays.active & (1 << l) != 0 {
-                intersect(scene, &lane(rays, l))
-            } else {
-                None
-            };
-        }
-        return;
-    }
     *hits = [None; 8];
     let origins = Rays8::from_packet(rays);
     let mut packet = *rays;
-    scene
-        .tlas
-        .intersect_packet(&mut packet, |item, packet, lanes| {
-            let object = &scene.objects[item as usize];
-            // A packet pays off only when enough of its lanes reach the object (Embree's hybrid
-            // traversal switches to single rays below a threshold the same way).
-            if let ObjectShape::Mesh { mesh } = object.shape
-                && lanes.count_ones() > SINGLE_RAY_THRESHOLD
-            {
-                // Whole packet through the mesh's BVH, in object space.
-                let mut local = *packet;
-                local.active = lanes;
-                if !object.identity {
-                    for l in 0..PACKET_LANES {
-                        if lanes & (1 << l) != 0 {
-                            let r = to_object(object, &lane(packet, l));
-                            set_lane(&mut local, l, &r);
-                        }
-                    }
-                }
-                let mut found = HitPacket::default();
-                let bvh = &scene.meshes[mesh as usize].bvh;
-                if object.cuts_out {
-                    bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
-                        keeps_hit(scene, object, p, u, v)
-                    });
-                } else {
-                    bvh.intersect_packet(&local, &mut found);
-                }
-                for l in 0..PACKET_LANES {
-                    if lanes & (1 << l) != 0
-                        && found.prim[l] != u32::MAX
-                        && found.t[l] < packet.t_max[l]
-                    {
-                        packet.t_max[l] = found.t[l];
-                        hits[l] = Some(SceneHit {
-                            t: found.t[l],
-                            object: item,
-                            prim: found.prim[l],
-                            u: found.u[l],
-                            v: found.v[l],
-                        });
-                    }
-                }
-            } else {
-                intersect_lanes(scene, item, &origins, packet, lanes, hits);
-            }
-        });
+    tlas::closest_packet(&scene.tlas, &mut packet, |item, packet, lanes| {
+        enter_object(scene, item, &origins, packet, lanes, hits);
+    });
     let lanes = packet.active;
     for index in scene.first_plane..scene.objects.len() {
         intersect_lanes(scene, index as u32, &origins, &mut packet, lanes, hits);
     }
+}
+
+/// [`intersect_packet`] lane by lane: [`intersect`] for each active lane (`--no-packets`).
+pub fn intersect_each(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
+    for (l, hit) in hits.iter_mut().enumerate() {
+        *hit = if rays.active & (1 << l) != 0 {
+            intersect(scene, &lane(rays, l))
+        } else {
+            None
+        };
+    }
+}
+
+/// What the closest-hit query of one packet does at the top level, for diagnostics
+/// (`benches/packets.rs`): with [`intersect_packet`]'s traversal, with the generic packet
+/// traversal of [`crate::accel::Bvh::intersect_packet`] (only the object calls are counted),
+/// and as 8 single rays. `blas_nodes` sums the single-ray BVH node tests of every lane entering
+/// a mesh instance, from where it enters (what the lanes' distances left to do there).
+pub fn top_level_counts(scene: &FlatScene, rays: &RayPacket) -> [TopLevelCounts; 3] {
+    let origins = Rays8::from_packet(rays);
+    let mut counts = [TopLevelCounts::default(); 3];
+    let blas_nodes = |packet: &RayPacket, item: u32, lanes: u8| {
+        let object = &scene.objects[item as usize];
+        let ObjectShape::Mesh { mesh } = object.shape else {
+            return 0;
+        };
+        (0..PACKET_LANES)
+            .filter(|l| lanes & (1 << l) != 0)
+            .map(|l| {
+                let local = to_object(object, &lane(packet, l));
+                scene.meshes[mesh as usize].bvh.visits(&local, false).nodes
+            })
+            .sum::<u64>()
+    };
+    // This module's packet traversal.
+    let (mut hits, mut blas) = ([None; 8], 0);
+    let mut packet = *rays;
+    counts[0] = tlas::closest_packet_counted(&scene.tlas, &mut packet, |item, packet, lanes| {
+        blas += blas_nodes(packet, item, lanes);
+        enter_object(scene, item, &origins, packet, lanes, &mut hits);
+    });
+    counts[0].blas_nodes = blas;
+    // The generic packet traversal.
+    let (mut hits, mut blas, mut calls, mut entered) = ([None; 8], 0, 0, 0);
+    let mut packet = *rays;
+    scene
+        .tlas
+        .intersect_packet(&mut packet, |item, packet, lanes| {
+            calls += 1;
+            entered += u64::from(lanes.count_ones());
+            blas += blas_nodes(packet, item, lanes);
+            enter_object(scene, item, &origins, packet, lanes, &mut hits);
+        });
+    counts[1] = TopLevelCounts {
+        object_calls: calls,
+        lanes_entered: entered,
+        blas_nodes: blas,
+        ..TopLevelCounts::default()
+    };
+    // Single rays, closest child first.
+    for l in 0..PACKET_LANES {
+        if rays.active & (1 << l) == 0 {
+            continue;
+        }
+        let (mut hits, mut blas) = ([None; 8], 0);
+        let mut packet = *rays;
+        let mut c =
+            tlas::closest_single_counted(&scene.tlas, &mut packet, l, |item, packet, lanes| {
+                blas += blas_nodes(packet, item, lanes);
+                intersect_lanes(scene, item, &origins, packet, lanes, &mut hits);
+            });
+        c.blas_nodes = blas;
+        counts[2] += c;
+    }
+    counts
 }
