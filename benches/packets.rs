@@ -12,8 +12,8 @@
 //!
 //! Each figure is the median (and the best) of the rounds. With a third number `1`
 //! (`-- 5 1 1`; further numbers: the least lanes reaching a mesh instance for which
-//! they go through its BVH as a packet, [`feny::trace::set_mesh_packet_lanes`], one camera
-//! contender each), a second table gives what the camera rays do at the top level per ray
+//! they go through its BVH as a packet, [`feny::trace::set_mesh_packets`], one camera
+//! contender each; plus 10: with the frustum traversal instead of the per-lane one), a second table gives what the camera rays do at the top level per ray
 //! ([`feny::trace::top_level_counts`]): this traversal, the generic packet traversal of
 //! `Bvh::intersect_packet`, and single rays.
 
@@ -171,14 +171,14 @@ fn main() {
             for (k, times) in camera.iter_mut().enumerate() {
                 let as_packets = k < mesh_lanes.len();
                 if as_packets {
-                    trace::set_mesh_packet_lanes(mesh_lanes[k]);
+                    trace::set_mesh_packets(mesh_lanes[k] % 10, mesh_lanes[k] >= 10);
                 }
                 let start = Instant::now();
                 pool.install(|| trace_all(&flat, &packets, as_packets, &mut hits));
                 times.push(start.elapsed());
                 assert!(hits == reference, "{name}: packets change the camera hits");
             }
-            trace::set_mesh_packet_lanes(mesh_lanes[0]);
+            trace::set_mesh_packets(mesh_lanes[0] % 10, mesh_lanes[0] >= 10);
             for (k, renderer) in renderers.iter_mut().enumerate() {
                 let start = Instant::now();
                 renderer.render_into(&flat, &spec, &mut film, None);
@@ -229,12 +229,14 @@ fn main() {
                 "| |".to_string()
             };
             println!(
-                "| {name} | ≥ {n} | {cp:.1} ms ({cp_best:.1}) | {cs:.1} ms ({cs_best:.1}) | {:.2} | {render} |",
+                "| {name} | ≥ {}{} | {cp:.1} ms ({cp_best:.1}) | {cs:.1} ms ({cs_best:.1}) | {:.2} | {render} |",
+                n % 10,
+                if n >= 10 { " (frustum)" } else { "" },
                 cp / cs
             );
         }
     }
-    trace::set_mesh_packet_lanes(trace::SINGLE_RAY_THRESHOLD + 1);
+    trace::set_mesh_packets(trace::SINGLE_RAY_THRESHOLD + 1, false);
     if with_counts {
         println!();
         println!(

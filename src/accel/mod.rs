@@ -35,6 +35,7 @@ mod brute_impl;
 pub(crate) mod build;
 mod bvh;
 pub(crate) mod isa;
+pub(crate) mod lanes;
 pub(crate) mod node;
 pub(crate) mod traverse;
 mod tri_bvh;

@@ -8,12 +8,12 @@
 pub mod shapes;
 pub mod tlas;
 
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
 
 use glam::Vec3;
 use wide::f32x8;
 
-use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
+use crate::accel::{AcceptAll, HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::texture::keeps_hit;
 use crate::flat::{FlatScene, Object, ObjectShape};
 use shapes::{Hits8, Rays8};
@@ -295,12 +295,15 @@ pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
 pub const SINGLE_RAY_THRESHOLD: u32 = 2;
 
 static MESH_PACKET_LANES: AtomicU32 = AtomicU32::new(SINGLE_RAY_THRESHOLD + 1);
+static MESH_PACKET_FRUSTUM: AtomicBool = AtomicBool::new(false);
 
 /// Sets the least number of lanes reaching a mesh instance for which they go through its BVH
-/// as one packet (process-wide, for benchmarks; default `SINGLE_RAY_THRESHOLD + 1`; 9 or
-/// more: never). The hits do not depend on it.
-pub fn set_mesh_packet_lanes(lanes: u32) {
+/// as one packet (default `SINGLE_RAY_THRESHOLD + 1`; 9 or more: never), and whether that
+/// packet uses the frustum traversal instead of the per-lane culled one (default false).
+/// Process-wide, for benchmarks; the hits do not depend on it.
+pub fn set_mesh_packets(lanes: u32, frustum: bool) {
     MESH_PACKET_LANES.store(lanes, Ordering::Relaxed);
+    MESH_PACKET_FRUSTUM.store(frustum, Ordering::Relaxed);
 }
 
 /// Closest hits of the `lanes` of `packet` with object `item` of the top level, shrinking
@@ -342,12 +345,12 @@ fn enter_object(
     }
     let mut found = HitPacket::default();
     let bvh = &scene.meshes[mesh as usize].bvh;
-    if object.cuts_out {
-        bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
-            keeps_hit(scene, object, p, u, v)
-        });
-    } else {
-        bvh.intersect_packet(&local, &mut found);
+    let keep = |p, u, v| keeps_hit(scene, object, p, u, v);
+    match (MESH_PACKET_FRUSTUM.load(Ordering::Relaxed), object.cuts_out) {
+        (false, false) => bvh.intersect_packet_lanes_filtered(&local, &mut found, AcceptAll),
+        (false, true) => bvh.intersect_packet_lanes_filtered(&local, &mut found, keep),
+        (true, false) => bvh.intersect_packet(&local, &mut found),
+        (true, true) => bvh.intersect_packet_filtered(&local, &mut found, keep),
     }
     for l in 0..PACKET_LANES {
         if lanes & (1 << l) != 0 && found.prim[l] != u32::MAX && found.t[l] < packet.t_max[l] {
