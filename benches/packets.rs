@@ -1,21 +1,24 @@
 //! Camera rays in 8-wide packets against one ray at a time, on scenes with few and many objects.
 //!
-//! `cargo bench --bench packets [-- ROUNDS THREADS [-- SCENE…]]` (default 5 rounds, 1 thread,
-//! the gallery, the showcase and, where their meshes are present, the benchmark scenes with
-//! 1,000 mesh instances and Sponza). Two contenders per scene, alternated round by round:
+//! Command (the README's table): `cargo bench --bench packets -- 5 2`
+//! `cargo bench --bench packets [-- ROUNDS THREADS [COUNTS [RATIO…]] [-- SCENE…]]` (default 5
+//! rounds, 1 thread; scenes: bunnies-1000 and the moving instances (1,000 and 600 mesh
+//! instances), the gallery, the showcase, the trace showcase, and Sponza; a scene whose files
+//! are missing, such as those under `../shared/meshes`, is skipped with a message). Two
+//! contenders per scene, alternated round by round:
 //!
 //! - `camera`: only the closest hits of the camera rays, in 4×2 pixel packets
 //!   ([`feny::trace::intersect_packet`]) or lane by lane ([`feny::trace::intersect`]); every
-//!   hit is checked to be identical;
+//!   hit is checked to be bit-identical;
 //! - `render`: the whole frame with packets (camera, shadow and secondary rays) or with
 //!   `--no-packets`; the images are checked to be byte-identical.
 //!
-//! Each figure is the median (and the best) of the rounds. With a third number `1`
-//! (`-- 5 1 1`; further numbers: the least lanes reaching a mesh instance for which
-//! they go through its BVH as a packet, [`feny::trace::set_mesh_packets`], one camera
-//! contender each; plus 10: with the frustum traversal instead of the per-lane one), a second table gives what the camera rays do at the top level per ray
-//! ([`feny::trace::top_level_counts`]): this traversal, the generic packet traversal of
-//! `Bvh::intersect_packet`, and single rays.
+//! Each figure is the median (and the best) of the rounds. With `COUNTS` 1 a second table gives
+//! what the camera rays do at the top level per ray ([`feny::trace::top_level_counts`]): this
+//! traversal, the generic packet traversal of `Bvh::intersect_packet`, and single rays. Each
+//! further number is a [`feny::trace::PACKET_FOOTPRINT`] ratio to try as one more camera
+//! contender ([`feny::trace::set_packet_footprint`]; 0: mesh BVHs one lane at a time, 1000:
+//! always as packets).
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -83,6 +86,24 @@ fn trace_all(
         });
 }
 
+/// The hits as bits (distance, object, triangle, barycentrics).
+fn hit_bits(hits: &[[Option<SceneHit>; PACKET_LANES]]) -> Vec<Option<[u32; 5]>> {
+    hits.iter()
+        .flatten()
+        .map(|h| {
+            h.map(|h| {
+                [
+                    h.t.to_bits(),
+                    h.object,
+                    h.prim,
+                    h.u.to_bits(),
+                    h.v.to_bits(),
+                ]
+            })
+        })
+        .collect()
+}
+
 fn median_best(times: &mut [Duration]) -> (f64, f64) {
     times.sort();
     (
@@ -105,20 +126,18 @@ fn main() {
     let rounds = numbers.first().copied().unwrap_or(5).max(1);
     let threads = numbers.get(1).copied().unwrap_or(1).max(1);
     let with_counts = numbers.get(2).copied().unwrap_or(0) == 1;
-    // The least lanes reaching a mesh instance for a packet through its BVH, one camera
-    // contender each (the first one also renders).
-    let mut mesh_lanes: Vec<u32> = numbers.iter().skip(3).map(|&n| n as u32).collect();
-    if mesh_lanes.is_empty() {
-        mesh_lanes.push(trace::SINGLE_RAY_THRESHOLD + 1);
-    }
+    // Footprint ratios, one camera contender each (the first one, the default, also renders).
+    let mut ratios: Vec<f32> = vec![trace::PACKET_FOOTPRINT];
+    ratios.extend(numbers.iter().skip(3).map(|&n| n as f32));
     let mut count_rows = Vec::new();
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let scenes: Vec<PathBuf> = if scenes.is_empty() {
         [
-            "scenes/gallery.ron",
-            "scenes/showcase.ron",
             "benches/scenes/bunnies-1000.ron",
             "benches/scenes/moving-instances.ron",
+            "scenes/gallery.ron",
+            "scenes/showcase.ron",
+            "scenes/trace-showcase.ron",
             "benches/scenes/sponza-trace.ron",
         ]
         .iter()
@@ -132,9 +151,10 @@ fn main() {
         .build()
         .expect("a thread pool");
 
+    println!("<!-- cargo bench --bench packets -- {} -->", args.join(" "));
     println!("camera packets against single rays: {rounds} rounds, {threads} thread(s)");
     println!(
-        "| scene | lanes for a mesh packet | camera rays: packets | single rays | ratio | whole render: packets | --no-packets | ratio |"
+        "| scene | footprint ratio | camera rays: packets | single rays | ratio | whole render: packets | --no-packets | ratio |"
     );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|");
     for path in &scenes {
@@ -164,21 +184,24 @@ fn main() {
             [true, false].map(|packets| Renderer::new(RenderOptions { threads, packets }));
         let mut image: Option<Vec<u8>> = None;
 
-        let mut camera = vec![Vec::new(); mesh_lanes.len() + 1];
+        let mut camera = vec![Vec::new(); ratios.len() + 1];
         let mut whole = [Vec::new(), Vec::new()];
         // Alternate the contenders round by round.
         for _ in 0..rounds {
             for (k, times) in camera.iter_mut().enumerate() {
-                let as_packets = k < mesh_lanes.len();
+                let as_packets = k < ratios.len();
                 if as_packets {
-                    trace::set_mesh_packets(mesh_lanes[k] % 10, mesh_lanes[k] >= 10);
+                    trace::set_packet_footprint(ratios[k]);
                 }
                 let start = Instant::now();
                 pool.install(|| trace_all(&flat, &packets, as_packets, &mut hits));
                 times.push(start.elapsed());
-                assert!(hits == reference, "{name}: packets change the camera hits");
+                assert!(
+                    hit_bits(&hits) == hit_bits(&reference),
+                    "{name}: packets change the camera hits"
+                );
             }
-            trace::set_mesh_packets(mesh_lanes[0] % 10, mesh_lanes[0] >= 10);
+            trace::set_packet_footprint(ratios[0]);
             for (k, renderer) in renderers.iter_mut().enumerate() {
                 let start = Instant::now();
                 renderer.render_into(&flat, &spec, &mut film, None);
@@ -215,10 +238,10 @@ fn main() {
                 ));
             }
         }
-        let (cs, cs_best) = median_best(&mut camera[mesh_lanes.len()]);
+        let (cs, cs_best) = median_best(&mut camera[ratios.len()]);
         let (wp, wp_best) = median_best(&mut whole[0]);
         let (ws, ws_best) = median_best(&mut whole[1]);
-        for (k, &n) in mesh_lanes.iter().enumerate() {
+        for (k, &ratio) in ratios.iter().enumerate() {
             let (cp, cp_best) = median_best(&mut camera[k]);
             let render = if k == 0 {
                 format!(
@@ -229,14 +252,12 @@ fn main() {
                 "| |".to_string()
             };
             println!(
-                "| {name} | ≥ {}{} | {cp:.1} ms ({cp_best:.1}) | {cs:.1} ms ({cs_best:.1}) | {:.2} | {render} |",
-                n % 10,
-                if n >= 10 { " (frustum)" } else { "" },
+                "| {name} | {ratio} | {cp:.1} ms ({cp_best:.1}) | {cs:.1} ms ({cs_best:.1}) | {:.2} | {render} |",
                 cp / cs
             );
         }
     }
-    trace::set_mesh_packets(trace::SINGLE_RAY_THRESHOLD + 1, false);
+    trace::set_packet_footprint(trace::PACKET_FOOTPRINT);
     if with_counts {
         println!();
         println!(

@@ -532,6 +532,7 @@ pub fn stats_lines(stats: &RenderStats, setup: Duration, write: Duration) -> Str
          stats render_ms={:.3}\n\
          stats write_ms={:.3}\n\
          stats primary_rays={} shadow_rays={} secondary_rays={}\n\
+         stats secondary_in_packets={}\n\
          stats primary_share={:.3} shading_share={:.3}\n\
          stats shadow_share={:.3} secondary_share={:.3} local_shading_share={:.3}\n",
         ms(setup),
@@ -540,6 +541,7 @@ pub fn stats_lines(stats: &RenderStats, setup: Duration, write: Duration) -> Str
         stats.rays.primary,
         stats.rays.shadow,
         stats.rays.secondary,
+        stats.rays.secondary_in_packets,
         share(stats.primary_time),
         share(stats.shading_time),
         share(shadow),
@@ -718,17 +720,20 @@ mod tests {
             ..Default::default()
         };
         stats.rays.primary = 7;
+        stats.rays.secondary = 5;
+        stats.rays.secondary_in_packets = 3;
         let lines = stats_lines(&stats, Duration::from_millis(2), Duration::ZERO);
         assert!(lines.contains("stats setup_ms=2.000\n"), "{lines}");
         assert!(
-            lines.contains("stats primary_rays=7 shadow_rays=0 secondary_rays=0\n"),
+            lines.contains("stats primary_rays=7 shadow_rays=0 secondary_rays=5\n"),
             "{lines}"
         );
+        assert!(lines.contains("stats secondary_in_packets=3\n"), "{lines}");
         assert!(
             lines.contains("stats primary_share=0.250 shading_share=0.750\n"),
             "{lines}"
         );
         assert!(lines.contains("local_shading_share=0.750\n"), "{lines}");
-        assert_eq!(lines.lines().count(), 6);
+        assert_eq!(lines.lines().count(), 7);
     }
 }

@@ -1,13 +1,11 @@
-//! Closest-hit packet traversal that culls every lane on its own: for packets whose lanes part
-//! ways (the top level over many overlapping instances, and small triangles next to a
-//! packet's footprint, as in 1,000 bunnies).
+//! Closest-hit packet traversal that culls every lane on its own, for packets whose lanes part
+//! ways: the top level over many overlapping instances (`trace::tlas`).
 //!
 //! The frustum traversal of [`super::traverse`] tests one frustum per node and culls with the
-//! largest culling distance of the live lanes, and every leaf it reaches gets all live lanes.
-//! When one lane of a packet passes a mesh's silhouette without hitting, that keeps the whole
-//! tube of the frustum through the mesh alive for every lane: on 1,000 bunny instances the
-//! camera packets took 5–7× as long as single rays, nearly all of it in bottom-level leaves.
-//! Here every node entry carries its lanes and their own entry distances:
+//! largest culling distance of the live lanes, and a node pushed for a lane is entered by it
+//! even after that lane has hit something closer. Over 1,000 overlapping bunny instances that
+//! sends lanes into instances behind their own hits. Here every node entry carries its lanes
+//! and their own entry distances:
 //! - the frustum (with the largest culling distance of the entry's lanes only) rejects
 //!   children for all lanes at once; a surviving child box less than [`FOOTPRINT_RATIO`] times
 //!   as wide as the packet's footprint at its entry gets a per-lane box test against each

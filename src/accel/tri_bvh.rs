@@ -8,7 +8,6 @@ use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_wide, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Sse2, kernel_accessors};
-use super::lanes::traverse_lanes;
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
@@ -485,10 +484,8 @@ impl TriangleBvh {
         hit
     }
 
-    /// With `PER_LANE` every lane is culled on its own ([`super::lanes`]), else the packet's
-    /// frustum traversal.
     #[inline(always)]
-    fn intersect_packet_with<I: Isa, F: HitFilter, const PER_LANE: bool>(
+    fn intersect_packet_with<I: Isa, F: HitFilter>(
         &self,
         rays: &RayPacket,
         hits: &mut HitPacket,
@@ -504,25 +501,19 @@ impl TriangleBvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups(rays, active) {
             let pr = PacketRays::new(rays, group, o);
-            let mut leaf = |r, lanes, cull: &mut [f32; PACKET_LANES]| {
-                let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
-                for b in self.leaf(r) {
-                    leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
-                }
-            };
-            if PER_LANE {
-                let (nodes, root) = (&self.nodes, self.root);
-                traverse_lanes::<I, (), _>(nodes, root, &pr, group, &mut cull, &mut (), &mut leaf);
-            } else {
-                traverse_packet_with::<I, false, false, _>(
-                    &self.nodes,
-                    self.root,
-                    &pr,
-                    group,
-                    &mut cull,
-                    &mut leaf,
-                );
-            }
+            traverse_packet_with::<I, false, false, _>(
+                &self.nodes,
+                self.root,
+                &pr,
+                group,
+                &mut cull,
+                |r, lanes, cull| {
+                    let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
+                    for b in self.leaf(r) {
+                        leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
+                    }
+                },
+            );
         }
         let mut m = active;
         while m != 0 {
@@ -670,27 +661,9 @@ impl TriangleBvh {
         #[cfg(target_arch = "x86_64")]
         if self.kernel == Kernel::Avx2 {
             // SAFETY: as in `intersect_filtered`.
-            return unsafe { self.intersect_packet_avx2::<F, false>(rays, hits, &filter) };
+            return unsafe { self.intersect_packet_avx2(rays, hits, &filter) };
         }
-        self.intersect_packet_with::<Sse2, F, false>(rays, hits, &filter)
-    }
-
-    /// [`Self::intersect_packet_filtered`] with every lane culled on its own: a lane enters only
-    /// the nodes its own ray reaches before its own closest hit (see `accel::lanes`), for
-    /// packets whose lanes part ways over small triangles (many small instances); the same
-    /// hits.
-    pub fn intersect_packet_lanes_filtered<F: HitFilter>(
-        &self,
-        rays: &RayPacket,
-        hits: &mut HitPacket,
-        filter: F,
-    ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect_filtered`.
-            return unsafe { self.intersect_packet_avx2::<F, true>(rays, hits, &filter) };
-        }
-        self.intersect_packet_with::<Sse2, F, true>(rays, hits, &filter)
+        self.intersect_packet_with::<Sse2, F>(rays, hits, &filter)
     }
 
     /// [`Self::occluded_packet`] counting only the triangle hits that `filter` accepts.
@@ -717,13 +690,13 @@ impl TriangleBvh {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_packet_avx2<F: HitFilter, const PER_LANE: bool>(
+    unsafe fn intersect_packet_avx2<F: HitFilter>(
         &self,
         rays: &RayPacket,
         hits: &mut HitPacket,
         filter: &F,
     ) {
-        self.intersect_packet_with::<super::isa::Avx2, F, PER_LANE>(rays, hits, filter)
+        self.intersect_packet_with::<super::isa::Avx2, F>(rays, hits, filter)
     }
 
     #[cfg(target_arch = "x86_64")]

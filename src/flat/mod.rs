@@ -42,6 +42,9 @@ pub struct MeshAccel {
     /// Whether some triangle's material has a map that can cut it out (its hits are then
     /// filtered, see `flat::texture`).
     pub cuts_out: bool,
+    /// The edge of an equilateral triangle of the mesh's mean triangle area (object space):
+    /// how fine the mesh is against a packet's footprint (see `trace::PACKET_FOOTPRINT`).
+    pub triangle_size: f32,
 }
 
 /// Builds the bottom-level structure of each mesh (in parallel inside the BVH builder).
@@ -150,7 +153,16 @@ fn mesh_accel(
         && triangle_materials
             .iter()
             .any(|&m| m != u32::MAX && textures.may_cut_out(&materials[m as usize]));
+    let area: f64 = asset
+        .triangles
+        .iter()
+        .map(|[a, b, c]| f64::from((*b - *a).cross(*c - *a).length()) * 0.5)
+        .sum();
+    let mean_area = area / asset.triangles.len().max(1) as f64;
+    // An equilateral triangle of side s has area s² √3 / 4.
+    let triangle_size = (mean_area * 4.0 / 3f64.sqrt()).sqrt() as f32;
     MeshAccel {
+        triangle_size,
         uvs: asset.uvs.clone(),
         cuts_out,
         bvh: TriangleBvh::build(&asset.triangles),

@@ -8,12 +8,12 @@
 pub mod shapes;
 pub mod tlas;
 
-use std::sync::atomic::{AtomicBool, AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, Ordering};
 
 use glam::Vec3;
 use wide::f32x8;
 
-use crate::accel::{AcceptAll, HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
+use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::texture::keeps_hit;
 use crate::flat::{FlatScene, Object, ObjectShape};
 use shapes::{Hits8, Rays8};
@@ -294,22 +294,50 @@ pub fn occluded_packet(scene: &FlatScene, rays: &RayPacket) -> u8 {
 /// At most this many active lanes reaching a mesh instance trace it as single rays.
 pub const SINGLE_RAY_THRESHOLD: u32 = 2;
 
-static MESH_PACKET_LANES: AtomicU32 = AtomicU32::new(SINGLE_RAY_THRESHOLD + 1);
-static MESH_PACKET_FRUSTUM: AtomicBool = AtomicBool::new(false);
+/// How many of a mesh's typical triangles (`MeshAccel::triangle_size`) a packet's footprint
+/// may span where it enters the mesh for the lanes to go through its BVH as one frustum packet;
+/// wider packets go through it one lane at a time. A packet over a few large triangles shares
+/// its traversal; one over many small ones (1,000 bunnies at 1280×720 span about 11 triangles
+/// per 4×2 pixels) parts ways at every leaf, where single rays are faster.
+pub const PACKET_FOOTPRINT: f32 = 4.0;
 
-/// Sets the least number of lanes reaching a mesh instance for which they go through its BVH
-/// as one packet (default `SINGLE_RAY_THRESHOLD + 1`; 9 or more: never), and whether that
-/// packet uses the frustum traversal instead of the per-lane culled one (default false).
-/// Process-wide, for benchmarks; the hits do not depend on it.
-pub fn set_mesh_packets(lanes: u32, frustum: bool) {
-    MESH_PACKET_LANES.store(lanes, Ordering::Relaxed);
-    MESH_PACKET_FRUSTUM.store(frustum, Ordering::Relaxed);
+static FOOTPRINT_BITS: AtomicU32 = AtomicU32::new(PACKET_FOOTPRINT.to_bits());
+
+/// Sets the [`PACKET_FOOTPRINT`] ratio process-wide (0: mesh BVHs always one lane at a time;
+/// infinity: always as a packet), for benchmarks; the hits do not depend on it.
+pub fn set_packet_footprint(ratio: f32) {
+    FOOTPRINT_BITS.store(ratio.to_bits(), Ordering::Relaxed);
+}
+
+/// The width of the `lanes` of `rays` (object space) where the first of them enters `bounds`:
+/// the largest distance of another lane's point at that distance from the first lane's.
+#[inline]
+fn footprint_at(rays: &RayPacket, lanes: u8, bounds: &crate::accel::Aabb) -> f32 {
+    let f = lanes.trailing_zeros() as usize;
+    let o = Vec3::new(rays.origin[0][f], rays.origin[1][f], rays.origin[2][f]);
+    let d = Vec3::new(rays.dir[0][f], rays.dir[1][f], rays.dir[2][f]);
+    // Slab entry of the first lane (0 inside the box; NaN from a zero direction is ignored).
+    let t1 = (bounds.min - o) / d;
+    let t2 = (bounds.max - o) / d;
+    let t = t1.min(t2).max_element().max(0.0);
+    let t = if t.is_finite() { t } else { 0.0 };
+    let at = o + d * t;
+    let mut width = 0f32;
+    for l in 0..PACKET_LANES {
+        if lanes & (1 << l) != 0 {
+            let ol = Vec3::new(rays.origin[0][l], rays.origin[1][l], rays.origin[2][l]);
+            let dl = Vec3::new(rays.dir[0][l], rays.dir[1][l], rays.dir[2][l]);
+            width = width.max((ol + dl * t - at).length());
+        }
+    }
+    width
 }
 
 /// Closest hits of the `lanes` of `packet` with object `item` of the top level, shrinking
 /// `t_max` and recording the hit of every lane that hits: a mesh instance reached by more than
-/// [`SINGLE_RAY_THRESHOLD`] lanes is traced through its BVH as a packet, in object space;
-/// anything else goes through [`intersect_lanes`].
+/// [`SINGLE_RAY_THRESHOLD`] lanes whose footprint there spans at most [`PACKET_FOOTPRINT`] of
+/// its triangles is traced through its BVH as a packet, in object space; anything else goes
+/// through [`intersect_lanes`].
 #[allow(
     clippy::needless_range_loop,
     reason = "a lane indexes several SoA arrays at once"
@@ -329,10 +357,10 @@ fn enter_object(
     let ObjectShape::Mesh { mesh } = object.shape else {
         return intersect_lanes(scene, item, origins, packet, lanes, hits);
     };
-    if lanes.count_ones() < MESH_PACKET_LANES.load(Ordering::Relaxed) {
+    if lanes.count_ones() <= SINGLE_RAY_THRESHOLD {
         return intersect_lanes(scene, item, origins, packet, lanes, hits);
     }
-    // Whole packet through the mesh's BVH, in object space.
+    // The lanes in object space.
     let mut local = *packet;
     local.active = lanes;
     if !object.identity {
@@ -343,14 +371,21 @@ fn enter_object(
             }
         }
     }
+    // Lanes that part ways over small triangles go one at a time.
+    let accel = &scene.meshes[mesh as usize];
+    let bvh = &accel.bvh;
+    let ratio = f32::from_bits(FOOTPRINT_BITS.load(Ordering::Relaxed));
+    let coherent = footprint_at(&local, lanes, &bvh.bounds()) <= ratio * accel.triangle_size;
+    if !coherent {
+        return intersect_lanes(scene, item, origins, packet, lanes, hits);
+    }
     let mut found = HitPacket::default();
-    let bvh = &scene.meshes[mesh as usize].bvh;
-    let keep = |p, u, v| keeps_hit(scene, object, p, u, v);
-    match (MESH_PACKET_FRUSTUM.load(Ordering::Relaxed), object.cuts_out) {
-        (false, false) => bvh.intersect_packet_lanes_filtered(&local, &mut found, AcceptAll),
-        (false, true) => bvh.intersect_packet_lanes_filtered(&local, &mut found, keep),
-        (true, false) => bvh.intersect_packet(&local, &mut found),
-        (true, true) => bvh.intersect_packet_filtered(&local, &mut found, keep),
+    if object.cuts_out {
+        bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
+            keeps_hit(scene, object, p, u, v)
+        });
+    } else {
+        bvh.intersect_packet(&local, &mut found);
     }
     for l in 0..PACKET_LANES {
         if lanes & (1 << l) != 0 && found.prim[l] != u32::MAX && found.t[l] < packet.t_max[l] {
@@ -372,7 +407,8 @@ fn enter_object(
 /// The top level is traversed as a packet ([`tlas`]: each lane enters only the objects its own
 /// ray reaches before its own closest hit, nearest first); the lanes reaching an analytic
 /// object are tested 8 at a time ([`shapes::sphere8`] and its siblings), those reaching a mesh
-/// instance go through its BVH as a packet when more than [`SINGLE_RAY_THRESHOLD`] do.
+/// instance go through its BVH as a packet when more than [`SINGLE_RAY_THRESHOLD`] do and the
+/// packet is narrow against the mesh's triangles ([`PACKET_FOOTPRINT`]), else one at a time.
 pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<SceneHit>; 8]) {
     *hits = [None; 8];
     let origins = Rays8::from_packet(rays);
