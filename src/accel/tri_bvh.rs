@@ -173,6 +173,17 @@ impl PacketWoop {
     }
 }
 
+/// The value in `o`, made by `make` on first use. Unlike `Option::get_or_insert_with`, never
+/// left out of line (which would compile `make` for the baseline target inside the AVX2
+/// queries).
+#[inline(always)]
+fn get_or_make<T>(o: &mut Option<T>, make: impl FnOnce() -> T) -> &mut T {
+    match o {
+        Some(v) => v,
+        None => o.insert(make()),
+    }
+}
+
 /// Most 4-triangle blocks in one leaf (2 and 4 were measured: less memory, but
 /// slower packets, see `docs/benchmarks.md`).
 const MAX_LEAF_BLOCKS: usize = 1;
@@ -457,13 +468,20 @@ impl TriangleBvh {
         let mut wr = None;
         let mut best = Closest::new(ray.t_max);
         let mut cull = cull_of(ray.t_max);
-        traverse_with::<I, true, _>(&self.nodes, self.root, &nr, &mut cull, |r, c| {
-            let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
-            for b in self.leaf(r) {
-                *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
-            }
-            false
-        });
+        traverse_with::<I, true, _>(
+            &self.nodes,
+            self.root,
+            &nr,
+            &mut cull,
+            #[inline(always)]
+            |r, c| {
+                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                for b in self.leaf(r) {
+                    *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
+                }
+                false
+            },
+        );
         best.hit()
     }
 
@@ -473,14 +491,24 @@ impl TriangleBvh {
         let mut wr = None;
         let mut cull = cull_of(ray.t_max);
         let mut hit = false;
-        traverse_with::<I, false, _>(&self.nodes, self.root, &nr, &mut cull, |r, _| {
-            let wr = wr.get_or_insert_with(|| WoopRay::new(ray.origin, ray.dir));
-            hit = self
-                .leaf(r)
-                .iter()
-                .any(|b| leaf_any(b, wr, ray.t_min, ray.t_max, filter));
-            hit
-        });
+        traverse_with::<I, false, _>(
+            &self.nodes,
+            self.root,
+            &nr,
+            &mut cull,
+            #[inline(always)]
+            |r, _| {
+                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                // a plain loop: `Iterator::any` stayed a separate (baseline) function
+                for b in self.leaf(r) {
+                    if leaf_any(b, wr, ray.t_min, ray.t_max, filter) {
+                        hit = true;
+                        break;
+                    }
+                }
+                hit
+            },
+        );
         hit
     }
 
@@ -507,8 +535,9 @@ impl TriangleBvh {
                 &pr,
                 group,
                 &mut cull,
+                #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
+                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
                     for b in self.leaf(r) {
                         leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
                     }
@@ -551,8 +580,9 @@ impl TriangleBvh {
                 &pr,
                 group,
                 &mut cull,
+                #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = pw.get_or_insert_with(|| PacketWoop::new(rays, active));
+                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
                     let mut m = 0;
                     for b in self.leaf(r) {
                         m |= leaf_any_packet::<I, F>(b, pw, rays, lanes & !m, filter);
