@@ -15,7 +15,7 @@ use wide::f32x8;
 
 use crate::accel::{HitPacket, PACKET_LANES, Ray, RayPacket, intersect_triangle};
 use crate::flat::texture::keeps_hit;
-use crate::flat::{FlatScene, Object, ObjectShape};
+use crate::flat::{FlatScene, MeshAccel, Object, ObjectShape};
 use shapes::{Hits8, Rays8};
 pub use tlas::TopLevelCounts;
 
@@ -309,28 +309,59 @@ pub fn set_packet_footprint(ratio: f32) {
     FOOTPRINT_BITS.store(ratio.to_bits(), Ordering::Relaxed);
 }
 
-/// The width of the `lanes` of `rays` (object space) where the first of them enters `bounds`:
-/// the largest distance of another lane's point at that distance from the first lane's.
-#[inline]
-fn footprint_at(rays: &RayPacket, lanes: u8, bounds: &crate::accel::Aabb) -> f32 {
-    let f = lanes.trailing_zeros() as usize;
-    let o = Vec3::new(rays.origin[0][f], rays.origin[1][f], rays.origin[2][f]);
-    let d = Vec3::new(rays.dir[0][f], rays.dir[1][f], rays.dir[2][f]);
-    // Slab entry of the first lane (0 inside the box; NaN from a zero direction is ignored).
-    let t1 = (bounds.min - o) / d;
-    let t2 = (bounds.max - o) / d;
-    let t = t1.min(t2).max_element().max(0.0);
-    let t = if t.is_finite() { t } else { 0.0 };
-    let at = o + d * t;
-    let mut width = 0f32;
-    for l in 0..PACKET_LANES {
-        if lanes & (1 << l) != 0 {
-            let ol = Vec3::new(rays.origin[0][l], rays.origin[1][l], rays.origin[2][l]);
-            let dl = Vec3::new(rays.dir[0][l], rays.dir[1][l], rays.dir[2][l]);
-            width = width.max((ol + dl * t - at).length());
+/// How a packet widens: the largest chord between its active lanes' unit directions and the
+/// first one's (about the angle between them, so the footprint widens by about that much per
+/// unit of distance), and the largest distance of an origin from the first one's (world space).
+#[derive(Clone, Copy)]
+struct Spread {
+    angle: f32,
+    origins: f32,
+}
+
+impl Spread {
+    fn of(rays: &RayPacket) -> Spread {
+        let f = rays.active.trailing_zeros() as usize;
+        let at = |v: &[[f32; 8]; 3], l: usize| Vec3::new(v[0][l], v[1][l], v[2][l]);
+        let (o0, d0) = (at(&rays.origin, f), at(&rays.dir, f).normalize_or_zero());
+        let mut spread = Spread {
+            angle: 0.0,
+            origins: 0.0,
+        };
+        for l in 0..PACKET_LANES {
+            if rays.active & (1 << l) != 0 {
+                let d = at(&rays.dir, l).normalize_or_zero();
+                spread.angle = spread.angle.max((d - d0).length());
+                spread.origins = spread.origins.max((at(&rays.origin, l) - o0).length());
+            }
         }
+        spread
     }
-    width
+}
+
+/// Whether a packet spreading as `spread` is narrow enough where it reaches the instance
+/// `object` of `mesh` to go through the mesh's BVH as one packet: its footprint at the nearest
+/// point of the instance's bounding sphere spans at most [`PACKET_FOOTPRINT`] of the mesh's
+/// typical triangles (world space; the instance's largest scale stands for its scale).
+#[inline]
+fn narrow_at(rays: &RayPacket, spread: Spread, object: &Object, mesh: &MeshAccel) -> bool {
+    let f = rays.active.trailing_zeros() as usize;
+    let origin = Vec3::new(rays.origin[0][f], rays.origin[1][f], rays.origin[2][f]);
+    let bounds = mesh.bvh.bounds();
+    let m = object.to_world.matrix3;
+    let scale = m
+        .x_axis
+        .length_squared()
+        .max(m.y_axis.length_squared())
+        .max(m.z_axis.length_squared())
+        .sqrt();
+    let center = object
+        .to_world
+        .transform_point3((bounds.min + bounds.max) * 0.5);
+    let radius = (bounds.max - bounds.min).length() * 0.5 * scale;
+    let distance = ((center - origin).length() - radius).max(0.0);
+    let footprint = spread.angle * distance + spread.origins;
+    let ratio = f32::from_bits(FOOTPRINT_BITS.load(Ordering::Relaxed));
+    footprint <= ratio * mesh.triangle_size * scale
 }
 
 /// Closest hits of the `lanes` of `packet` with object `item` of the top level, shrinking
@@ -349,6 +380,7 @@ fn enter_object(
     origins: &Rays8,
     packet: &mut RayPacket,
     lanes: u8,
+    spread: &mut Option<Spread>,
     hits: &mut [Option<SceneHit>; 8],
 ) {
     let object = &scene.objects[item as usize];
@@ -358,6 +390,12 @@ fn enter_object(
         return intersect_lanes(scene, item, origins, packet, lanes, hits);
     };
     if lanes.count_ones() <= SINGLE_RAY_THRESHOLD {
+        return intersect_lanes(scene, item, origins, packet, lanes, hits);
+    }
+    // Lanes that part ways over small triangles go one at a time.
+    let accel = &scene.meshes[mesh as usize];
+    let spread = *spread.get_or_insert_with(|| Spread::of(packet));
+    if !narrow_at(packet, spread, object, accel) {
         return intersect_lanes(scene, item, origins, packet, lanes, hits);
     }
     // The lanes in object space.
@@ -371,14 +409,7 @@ fn enter_object(
             }
         }
     }
-    // Lanes that part ways over small triangles go one at a time.
-    let accel = &scene.meshes[mesh as usize];
     let bvh = &accel.bvh;
-    let ratio = f32::from_bits(FOOTPRINT_BITS.load(Ordering::Relaxed));
-    let coherent = footprint_at(&local, lanes, &bvh.bounds()) <= ratio * accel.triangle_size;
-    if !coherent {
-        return intersect_lanes(scene, item, origins, packet, lanes, hits);
-    }
     let mut found = HitPacket::default();
     if object.cuts_out {
         bvh.intersect_packet_filtered(&local, &mut found, |p, u, v| {
@@ -413,8 +444,9 @@ pub fn intersect_packet(scene: &FlatScene, rays: &RayPacket, hits: &mut [Option<
     *hits = [None; 8];
     let origins = Rays8::from_packet(rays);
     let mut packet = *rays;
+    let mut spread = None;
     tlas::closest_packet(&scene.tlas, &mut packet, |item, packet, lanes| {
-        enter_object(scene, item, &origins, packet, lanes, hits);
+        enter_object(scene, item, &origins, packet, lanes, &mut spread, hits);
     });
     let lanes = packet.active;
     for index in scene.first_plane..scene.objects.len() {
@@ -459,7 +491,7 @@ pub fn top_level_counts(scene: &FlatScene, rays: &RayPacket) -> [TopLevelCounts;
     let mut packet = *rays;
     counts[0] = tlas::closest_packet_counted(&scene.tlas, &mut packet, |item, packet, lanes| {
         blas += blas_nodes(packet, item, lanes);
-        enter_object(scene, item, &origins, packet, lanes, &mut hits);
+        enter_object(scene, item, &origins, packet, lanes, &mut None, &mut hits);
     });
     counts[0].blas_nodes = blas;
     // The generic packet traversal.
@@ -471,7 +503,7 @@ pub fn top_level_counts(scene: &FlatScene, rays: &RayPacket) -> [TopLevelCounts;
             calls += 1;
             entered += u64::from(lanes.count_ones());
             blas += blas_nodes(packet, item, lanes);
-            enter_object(scene, item, &origins, packet, lanes, &mut hits);
+            enter_object(scene, item, &origins, packet, lanes, &mut None, &mut hits);
         });
     counts[1] = TopLevelCounts {
         object_calls: calls,
