@@ -111,13 +111,21 @@ pub(crate) trait Isa {
     /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
     /// planes fixed for octant `OCT`: the hit mask and the entry distances.
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// [`Isa::node_hit`], also returning the exit distances (clamped to `cull`; any-hit
+    /// queries order children by the length of the ray inside them).
+    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span);
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
+    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
     /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]).
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8);
 }
+
+/// Entry and exit distances of a node's children.
+pub(crate) type Span = ([f32; WIDTH], [f32; WIDTH]);
 
 /// The portable kernels.
 pub(crate) struct Sse2;
@@ -129,9 +137,19 @@ impl Isa for Sse2 {
         (mask, flat(t))
     }
     #[inline(always)]
+    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+        let (mask, t, f) = nr.hit_oct_span::<OCT>(n, cull);
+        (mask, (flat(t), flat(f)))
+    }
+    #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         let (mask, t) = fr.hit(n, cull);
         (mask, flat(t))
+    }
+    #[inline(always)]
+    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        let (mask, t, f) = fr.hit_span(n, cull);
+        (mask, (flat(t), flat(f)))
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -169,9 +187,19 @@ impl Isa for Counting {
         Sse2::node_hit::<OCT>(nr, n, cull)
     }
     #[inline(always)]
+    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+        Self::count();
+        Sse2::node_hit_span::<OCT>(nr, n, cull)
+    }
+    #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Self::count();
         Sse2::frustum_hit(fr, n, cull)
+    }
+    #[inline(always)]
+    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        Self::count();
+        Sse2::frustum_hit_span(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -196,9 +224,19 @@ impl Isa for Avx2 {
         unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
     }
     #[inline(always)]
+    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+        // SAFETY: as above.
+        unsafe { avx2::node_hit_span::<OCT>(nr, n, cull) }
+    }
+    #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: as above.
         unsafe { avx2::frustum_hit(fr, n, cull) }
+    }
+    #[inline(always)]
+    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        // SAFETY: as above.
+        unsafe { avx2::frustum_hit_span(fr, n, cull) }
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -222,6 +260,7 @@ mod avx2 {
 
     use super::super::node::{FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH};
     use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
+    use super::Span;
 
     /// Loads 8 floats (any alignment).
     #[inline(always)]
@@ -263,6 +302,14 @@ mod avx2 {
         n: &Node,
         cull: f32,
     ) -> (u32, [f32; WIDTH]) {
+        let (mask, (tnear, _)) = unsafe { node_hit_span::<OCT>(nr, n, cull) };
+        (mask, tnear)
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
         let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
         let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
         unsafe {
@@ -285,7 +332,7 @@ mod avx2 {
                 _mm256_min_ps(ty1, _mm256_min_ps(tz1, _mm256_set1_ps(cull))),
             );
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
-            (mask, store(tnear))
+            (mask, (store(tnear), store(tfar)))
         }
     }
 
@@ -294,6 +341,14 @@ mod avx2 {
     #[target_feature(enable = "avx2,fma")]
     #[inline]
     pub unsafe fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        let (mask, (tnear, _)) = unsafe { frustum_hit_span(fr, n, cull) };
+        (mask, tnear)
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
         unsafe {
             let mut tnear = splat_of(&fr.tmin);
             let mut tfar = _mm256_set1_ps(f32::INFINITY);
@@ -311,7 +366,7 @@ mod avx2 {
                 _mm256_set1_ps(cull),
             );
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
-            (mask, store(tnear))
+            (mask, (store(tnear), store(tfar)))
         }
     }
 

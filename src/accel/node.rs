@@ -157,12 +157,24 @@ impl NodeRay {
     /// `self.octant`). Returns the hit mask (bit = child) and the entry distances.
     #[inline(always)]
     pub fn hit_oct<const OCT: u32>(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
+        let (mask, tnear, _) = self.hit_oct_span::<OCT>(n, cull);
+        (mask, tnear)
+    }
+
+    /// [`Self::hit_oct`], also returning the exit distances (clamped to `cull`).
+    #[inline(always)]
+    pub fn hit_oct_span<const OCT: u32>(
+        &self,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
         let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
         let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
         let p = &n.planes;
         let c = f32x4::splat(cull);
         let mut mask = 0;
         let mut out = [f32x4::splat(f32::INFINITY); HALVES];
+        let mut out_far = [f32x4::splat(f32::NEG_INFINITY); HALVES];
         for h in 0..HALVES {
             // used slots come first: skip groups that hold no child
             if h > 0 && n.child[4 * h] == EMPTY {
@@ -178,8 +190,9 @@ impl NodeRay {
             let tfar = tx1.fast_min(ty1.fast_min(tz1.fast_min(c)));
             mask |= tnear.simd_le(tfar).to_bitmask() << (4 * h);
             out[h] = tnear;
+            out_far[h] = tfar;
         }
-        (mask, out)
+        (mask, out, out_far)
     }
 }
 
@@ -232,9 +245,17 @@ impl Frustum {
     /// within `[t_min, cull]`.
     #[inline(always)]
     pub fn hit(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
+        let (mask, tnear, _) = self.hit_span(n, cull);
+        (mask, tnear)
+    }
+
+    /// [`Self::hit`], also returning upper bounds of the exit distances (clamped to `cull`).
+    #[inline(always)]
+    pub fn hit_span(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
         let p = &n.planes;
         let mut mask = 0;
         let mut out = [f32x4::ZERO; HALVES];
+        let mut out_far = [f32x4::ZERO; HALVES];
         for h in 0..HALVES {
             let mut tnear = self.tmin;
             let mut tfar = f32x4::splat(f32::INFINITY);
@@ -249,7 +270,8 @@ impl Frustum {
             let tfar = (tfar * f32x4::splat(FAR_SCALE)).fast_min(f32x4::splat(cull));
             mask |= tnear.simd_le(tfar).to_bitmask() << (4 * h);
             out[h] = tnear;
+            out_far[h] = tfar;
         }
-        (mask, out)
+        (mask, out, out_far)
     }
 }

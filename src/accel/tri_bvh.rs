@@ -634,6 +634,74 @@ impl TriangleBvh {
         v
     }
 
+    /// Work done by one packet query (a diagnostic; same traversal as
+    /// [`Self::intersect_packet`] for `any_hit = false`, as [`Self::occluded_packet`] for
+    /// `true`): node tests, leaf tests, and lanes times triangles tested in them.
+    pub fn visits_packet(&self, rays: &RayPacket, any_hit: bool) -> Visits {
+        let active = rays.active as u32;
+        let mut v = Visits::default();
+        Counting::take();
+        let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
+        let mut pw: Option<PacketWoop> = None;
+        let mut best: [Closest; PACKET_LANES] =
+            std::array::from_fn(|l| Closest::new(rays.t_max[l]));
+        for (group, o) in octant_groups(rays, active) {
+            let pr = PacketRays::new(rays, group, o);
+            if any_hit {
+                traverse_packet_with::<Counting, false, true, _>(
+                    &self.nodes,
+                    self.root,
+                    &pr,
+                    group,
+                    &mut cull,
+                    |r, lanes, cull| {
+                        let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                        v.leaves += 1;
+                        let mut m = 0;
+                        for b in self.leaf(r) {
+                            v.triangles += 4 * u64::from((lanes & !m).count_ones());
+                            m |= leaf_any_packet::<Counting, AcceptAll>(
+                                b,
+                                pw,
+                                rays,
+                                lanes & !m,
+                                &AcceptAll,
+                            );
+                            if m == lanes {
+                                break;
+                            }
+                        }
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            cull[l] = f32::NEG_INFINITY;
+                        }
+                    },
+                );
+            } else {
+                traverse_packet_with::<Counting, false, false, _>(
+                    &self.nodes,
+                    self.root,
+                    &pr,
+                    group,
+                    &mut cull,
+                    |r, lanes, cull| {
+                        let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                        v.leaves += 1;
+                        for b in self.leaf(r) {
+                            v.triangles += 4 * u64::from(lanes.count_ones());
+                            leaf_closest_packet::<Counting, AcceptAll>(
+                                b, pw, rays, lanes, &mut best, cull, &AcceptAll,
+                            );
+                        }
+                    },
+                );
+            }
+        }
+        v.nodes = Counting::take();
+        v
+    }
+
     /// Closest hit with `t` in `(t_min, t_max)`; among equal `t` the smallest `prim`.
     pub fn intersect(&self, ray: &Ray) -> Option<Hit> {
         self.intersect_filtered(ray, AcceptAll)

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DVec3, Vec3};
 
-use feny::accel::{Kernel, Ray, TriangleBvh, Visits};
+use feny::accel::{Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh, Visits};
 use feny::error::{Error, Result};
 use feny::scene;
 use feny::throughput::{self, BenchCamera, BenchMode, BenchOptions};
@@ -64,7 +64,8 @@ pub struct BenchArgs {
     pub visits: bool,
 }
 
-/// Mean visits per ray of closest-hit (`single`) and any-hit (`occluded1`) queries.
+/// Mean visits per ray of closest-hit (`single`) and any-hit (`occluded1`) queries, and per
+/// packet of the packet queries (`packet8`, `occluded8`).
 fn visit_lines(triangles: &[[Vec3; 3]], camera: &throughput::BenchCamera) -> String {
     use rayon::prelude::*;
     let bvh = TriangleBvh::build(triangles);
@@ -75,11 +76,7 @@ fn visit_lines(triangles: &[[Vec3; 3]], camera: &throughput::BenchCamera) -> Str
         let total = dirs
             .par_iter()
             .map(|&d| bvh.visits(&Ray::new(org, d), any_hit))
-            .reduce(Visits::default, |a, b| Visits {
-                nodes: a.nodes + b.nodes,
-                leaves: a.leaves + b.leaves,
-                triangles: a.triangles + b.triangles,
-            });
+            .reduce(Visits::default, add_visits);
         let n = dirs.len().max(1) as f64;
         s += &format!(
             "visits mode={mode} nodes/ray={:.2} leaves/ray={:.2} tris/ray={:.2}\n",
@@ -88,7 +85,43 @@ fn visit_lines(triangles: &[[Vec3; 3]], camera: &throughput::BenchCamera) -> Str
             total.triangles as f64 / n
         );
     }
+    // the same for 8-ray packets of 4x2 pixels, as the packet modes trace them
+    let (w, h) = (camera.width as usize, camera.height as usize);
+    let blocks: Vec<(usize, usize)> = (0..h)
+        .step_by(2)
+        .flat_map(|y| (0..w).step_by(4).map(move |x| (x, y)))
+        .collect();
+    for (mode, any_hit) in [("packet8", false), ("occluded8", true)] {
+        let total = blocks
+            .par_iter()
+            .map(|&(bx, by)| {
+                let mut rp = RayPacket::default();
+                for l in 0..PACKET_LANES {
+                    let (x, y) = (bx + l % 4, by + l / 4);
+                    if x < w && y < h {
+                        rp.set(l, &Ray::new(org, dirs[y * w + x]));
+                    }
+                }
+                bvh.visits_packet(&rp, any_hit)
+            })
+            .reduce(Visits::default, add_visits);
+        let n = blocks.len().max(1) as f64;
+        s += &format!(
+            "visits mode={mode} nodes/packet={:.2} leaves/packet={:.2} lane-tris/packet={:.2}\n",
+            total.nodes as f64 / n,
+            total.leaves as f64 / n,
+            total.triangles as f64 / n
+        );
+    }
     s
+}
+
+fn add_visits(a: Visits, b: Visits) -> Visits {
+    Visits {
+        nodes: a.nodes + b.nodes,
+        leaves: a.leaves + b.leaves,
+        triangles: a.triangles + b.triangles,
+    }
 }
 
 fn kernel_names(kernels: &[Kernel]) -> String {
