@@ -68,13 +68,52 @@ pub(crate) struct Params {
 
 /// Half the surface area, in f64: boxes the scene validator accepts (coordinates up
 /// to `f32::MAX`) have extents and areas beyond the f32 range, and an infinite cost
-/// would make every split look alike.
+/// would make every split look alike. (An empty box has area 0.)
 #[inline(always)]
 pub(crate) fn area(lo: f32x4, hi: f32x4) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        area_sse2(lo, hi)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        area_scalar(lo, hi)
+    }
+}
+
+/// [`area`] in scalar code.
+#[cfg(any(test, not(target_arch = "x86_64")))]
+#[inline(always)]
+fn area_scalar(lo: f32x4, hi: f32x4) -> f64 {
     let (l, h) = (lo.to_array(), hi.to_array());
     let d = |a: usize| (h[a] as f64 - l[a] as f64).max(0.0);
     let (dx, dy, dz) = (d(0), d(1), d(2));
     dx * dy + dy * dz + dz * dx
+}
+
+/// [`area`] with the same f64 operations in the same order as [`area_scalar`] (so the
+/// same result), two lanes at a time: it runs for every candidate split.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn area_sse2(lo: f32x4, hi: f32x4) -> f64 {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86_64 baseline; each load reads the 4 lanes of a vector
+    unsafe {
+        let (lo, hi) = (
+            _mm_loadu_ps(lo.as_array().as_ptr()),
+            _mm_loadu_ps(hi.as_array().as_ptr()),
+        );
+        // (dx, dy) and (dz, 0), each max(h - l, 0) in f64
+        let zero = _mm_setzero_pd();
+        let dxy = _mm_max_pd(_mm_sub_pd(_mm_cvtps_pd(hi), _mm_cvtps_pd(lo)), zero);
+        let (hz, lz) = (_mm_movehl_ps(hi, hi), _mm_movehl_ps(lo, lo));
+        let dz = _mm_max_sd(_mm_sub_sd(_mm_cvtps_pd(hz), _mm_cvtps_pd(lz)), zero);
+        // (dx*dy, dy*dz), then their sum plus dz*dx
+        let dyz = _mm_unpacklo_pd(_mm_unpackhi_pd(dxy, dxy), dz);
+        let p = _mm_mul_pd(dxy, dyz);
+        let s = _mm_add_sd(p, _mm_unpackhi_pd(p, p));
+        _mm_cvtsd_f64(_mm_add_sd(s, _mm_mul_sd(dz, dxy)))
+    }
 }
 
 /// Centroid of a primitive, halved on both corners so that it cannot overflow.
@@ -467,6 +506,118 @@ fn partition(
     (i, li, ri)
 }
 
+/// Primitives per task of the parallel partition: fixed, so that the result does not
+/// depend on the thread count.
+const PAR_CHUNK: usize = PAR_BINNING / 4;
+
+/// [`partition`] over rayon chunks, with the same result, given the size `left` of the
+/// left side (from the bin counts). Hoare's loop swaps the `j`-th right-goer before `left`
+/// (in ascending order) with the `j`-th left-goer from `left` on (in descending order): the
+/// chunks find those misplaced primitives in parallel, then the pairs are exchanged in
+/// parallel. `None` if the counts disagree with `left` (then nothing was moved).
+fn partition_par(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+    left: usize,
+) -> Option<(usize, Info, Info)> {
+    let goes_left = |pr: &PrimRef| m.bin(pr)[a] < k;
+    // Classify each chunk of both sides: bounds of its left- and right-goers, and the
+    // (chunk-local) positions of its misplaced primitives, ascending
+    let (pa, pb) = prims.split_at(left);
+    let scan = |chunk: &[PrimRef], in_left: bool| {
+        let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+        let mut misplaced = Vec::new();
+        for (i, pr) in chunk.iter().enumerate() {
+            let l = goes_left(pr);
+            if l {
+                li.grow(pr);
+            } else {
+                ri.grow(pr);
+            }
+            if l != in_left {
+                misplaced.push(i as u32);
+            }
+        }
+        (li, ri, misplaced)
+    };
+    let (sa, sb): (Vec<_>, Vec<_>) = rayon::join(
+        || pa.par_chunks(PAR_CHUNK).map(|c| scan(c, true)).collect(),
+        || pb.par_chunks(PAR_CHUNK).map(|c| scan(c, false)).collect(),
+    );
+    let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+    for (l, r, _) in sa.iter().chain(&sb) {
+        li = li.merge(*l);
+        ri = ri.merge(*r);
+    }
+    // Global positions of the misplaced primitives: ascending on the left side,
+    // descending on the right side (the j-th of each are exchanged)
+    let global = |s: &[(Info, Info, Vec<u32>)], base: usize| -> Vec<usize> {
+        let mut out = Vec::with_capacity(s.iter().map(|c| c.2.len()).sum());
+        for (c, (_, _, pos)) in s.iter().enumerate() {
+            out.extend(pos.iter().map(|&i| base + c * PAR_CHUNK + i as usize));
+        }
+        out
+    };
+    let from_left = global(&sa, 0);
+    let mut from_right = global(&sb, left);
+    if from_left.len() != from_right.len() {
+        return None;
+    }
+    from_right.reverse();
+    // Copy out the values that move, then write each into its partner's place
+    let take = |pos: &[usize]| -> Vec<(PrimRef, u32)> {
+        pos.par_iter()
+            .with_min_len(4096)
+            .map(|&i| (prims[i], ids[i]))
+            .collect()
+    };
+    let (vals_left, vals_right) = (take(&from_left), take(&from_right));
+    let (pa, pb) = prims.split_at_mut(left);
+    let (ia, ib) = ids.split_at_mut(left);
+    let put = |pc: &mut [PrimRef], ic: &mut [u32], pos: &[u32], vals: &[(PrimRef, u32)]| {
+        for (&i, &(pr, id)) in pos.iter().zip(vals) {
+            (pc[i as usize], ic[i as usize]) = (pr, id);
+        }
+    };
+    // left side, chunk c: its misplaced take the right side's values in the same order
+    let mut at = 0;
+    let mut jobs_left = Vec::with_capacity(sa.len());
+    for (_, _, pos) in &sa {
+        jobs_left.push((pos.as_slice(), &vals_right[at..at + pos.len()]));
+        at += pos.len();
+    }
+    // right side, chunk c: its misplaced (ascending) are the tail of the descending list
+    let mut end = vals_left.len();
+    let mut jobs_right = Vec::with_capacity(sb.len());
+    for (_, _, pos) in &sb {
+        jobs_right.push((pos.as_slice(), end - pos.len()..end));
+        end -= pos.len();
+    }
+    rayon::join(
+        || {
+            (pa.par_chunks_mut(PAR_CHUNK), ia.par_chunks_mut(PAR_CHUNK))
+                .into_par_iter()
+                .zip(jobs_left)
+                .for_each(|((pc, ic), (pos, vals))| put(pc, ic, pos, vals))
+        },
+        || {
+            (pb.par_chunks_mut(PAR_CHUNK), ib.par_chunks_mut(PAR_CHUNK))
+                .into_par_iter()
+                .zip(jobs_right)
+                .for_each(|((pc, ic), (pos, range))| {
+                    // the descending list's entries for this chunk, in ascending order
+                    let vals: Vec<(PrimRef, u32)> =
+                        vals_left[range].iter().rev().copied().collect();
+                    put(pc, ic, pos, &vals)
+                })
+        },
+    );
+    Some((left, li, ri))
+}
+
 /// Decides how to treat a node and reorders its primitives for a split.
 fn split(
     prims: &mut [PrimRef],
@@ -516,7 +667,13 @@ fn split(
     }
     // Partition the primitives
     let (_, a, k) = best;
-    let (mid, li, ri) = partition(prims, ids, &m, a, k as i32);
+    let par = if n >= PAR_BINNING {
+        let left = bins.n[a][..k].iter().map(|&c| c as usize).sum();
+        partition_par(prims, ids, &m, a, k as i32, left)
+    } else {
+        None
+    };
+    let (mid, li, ri) = par.unwrap_or_else(|| partition(prims, ids, &m, a, k as i32));
     if mid == 0 || mid == n {
         median_split(prims, p)
     } else {
@@ -889,4 +1046,90 @@ pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
         }
     }
     (max_depth, sah, leaves)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Boxes of random size at random places (xorshift), with their ids.
+    fn random_prims(n: usize) -> (Vec<PrimRef>, Vec<u32>) {
+        let mut s = 0x9e37_79b9_u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s >> 8) as f32 / (1 << 24) as f32
+        };
+        let prims = (0..n)
+            .map(|_| {
+                let lo = [rnd(), rnd(), rnd()];
+                let size = 0.05 * rnd();
+                PrimRef::new(lo, lo.map(|x| x + size))
+            })
+            .collect();
+        (prims, (0..n as u32).collect())
+    }
+
+    fn bits(p: &[PrimRef]) -> Vec<[u32; 8]> {
+        p.iter()
+            .map(|p| {
+                let (l, h) = (p.lo.to_array(), p.hi.to_array());
+                std::array::from_fn(|i| if i < 4 { l[i] } else { h[i - 4] }.to_bits())
+            })
+            .collect()
+    }
+
+    fn info_bits(i: &Info) -> [[u32; 4]; 4] {
+        [i.lo, i.hi, i.clo, i.chi].map(|v| v.to_array().map(f32::to_bits))
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sse2_area_is_the_scalar_area_bit_for_bit() {
+        let (prims, _) = random_prims(10_000);
+        let mut boxes: Vec<(f32x4, f32x4)> = prims.iter().map(|p| (p.lo, p.hi)).collect();
+        let big = f32::MAX;
+        let corner = |x: f32, y: f32, z: f32| f32x4::from([x, y, z, 0.0]);
+        boxes.extend([
+            (corner(-big, -big, -big), corner(big, big, big)),
+            (corner(-1e30, 0.0, 0.0), corner(1e30, 1e-30, 3.0)),
+            (corner(1.0, 2.0, 3.0), corner(1.0, 2.0, 3.0)),
+            (INF4, NINF4),
+            (corner(0.0, 0.0, 0.0), corner(-1.0, 2.0, 2.0)),
+        ]);
+        for (lo, hi) in boxes {
+            let (v, s) = (area_sse2(lo, hi), area_scalar(lo, hi));
+            assert_eq!(v.to_bits(), s.to_bits(), "{lo:?} {hi:?}: {v} {s}");
+        }
+        assert_eq!(
+            area_sse2(corner(0.0, 0.0, 0.0), corner(1.0, 2.0, 3.0)),
+            11.0
+        );
+        assert_eq!(area_sse2(INF4, NINF4), 0.0);
+    }
+
+    #[test]
+    fn parallel_partition_moves_every_primitive_where_the_sequential_one_does() {
+        let (prims, ids) = random_prims(3 * PAR_CHUNK + 123);
+        let m = Mapping::new(&info_seq(&prims), MAX_BINS);
+        for (a, k) in [(0, 12), (1, 16), (2, 20)] {
+            let left = prims.iter().filter(|p| m.bin(p)[a] < k).count();
+            assert!(PAR_CHUNK < left && left < prims.len() - PAR_CHUNK, "{left}");
+            let (mut sp, mut si) = (prims.clone(), ids.clone());
+            let (mid, li, ri) = partition(&mut sp, &mut si, &m, a, k);
+            let (mut pp, mut pi) = (prims.clone(), ids.clone());
+            let par = partition_par(&mut pp, &mut pi, &m, a, k, left);
+            let (pmid, pli, pri) = par.expect("the left count is right");
+            assert_eq!((mid, pmid), (left, left));
+            assert_eq!(si, pi, "axis {a}, bin {k}");
+            assert_eq!(bits(&sp), bits(&pp));
+            assert_eq!(info_bits(&li), info_bits(&pli));
+            assert_eq!(info_bits(&ri), info_bits(&pri));
+            // a wrong left count is refused before anything moves
+            let (mut wp, mut wi) = (prims.clone(), ids.clone());
+            assert!(partition_par(&mut wp, &mut wi, &m, a, k, left + 1).is_none());
+            assert_eq!((bits(&wp), wi), (bits(&prims), ids.clone()));
+        }
+    }
 }
