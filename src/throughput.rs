@@ -448,6 +448,9 @@ fn run_in_pool(
     let mut builds = Vec::new();
     let mut bvh = TriangleBvh::build(&[]);
     for _ in 0..options.build_repeat.max(1) {
+        // the previous tree is freed before the clock starts, as the Embree harness
+        // releases its previous scene before timing the next commit
+        drop(std::mem::replace(&mut bvh, TriangleBvh::build(&[])));
         let t0 = Instant::now();
         bvh = TriangleBvh::build(triangles);
         builds.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -18,8 +18,10 @@ use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
 const MAX_BINS: usize = 32;
 /// Below this many primitives a subtree is built on one thread.
 const PAR_SUBTREE: usize = 4096;
-/// Above this many primitives the binning pass itself is split over threads.
-const PAR_BINNING: usize = 65536;
+/// From this many primitives on, the bounds, binning and partition passes of a node are
+/// split over threads (in chunks of `PAR_BINNING / 4`; their results do not depend on
+/// the chunks).
+const PAR_BINNING: usize = 16384;
 /// Beyond this binary depth, splits fall back to the object median, which bounds the
 /// tree depth by `MAX_SAH_DEPTH + log2(n)` (keeps the traversal stacks fixed-size).
 const MAX_SAH_DEPTH: u32 = 40;
@@ -54,6 +56,56 @@ impl PrimRef {
             hi: f32x4::from([hi[0], hi[1], hi[2], 0.0]),
         }
     }
+}
+
+/// Primitives per task of [`prim_refs`].
+const PRIM_CHUNK: usize = 4096;
+
+/// The references `make(i)` of the primitives `0..n` that have one, and their indices, in
+/// ascending order (what a sequential `filter_map` gives): written in place by parallel
+/// chunks, then closed up, so that no per-chunk vectors are concatenated.
+pub(crate) fn prim_refs(
+    n: usize,
+    make: impl Fn(usize) -> Option<PrimRef> + Sync,
+) -> (Vec<PrimRef>, Vec<u32>) {
+    let mut prims: Vec<PrimRef> = Vec::with_capacity(n);
+    let mut ids: Vec<u32> = Vec::with_capacity(n);
+    // Each chunk writes its primitives with a reference to its own start
+    let counts: Vec<usize> = (
+        prims.spare_capacity_mut()[..n].par_chunks_mut(PRIM_CHUNK),
+        ids.spare_capacity_mut()[..n].par_chunks_mut(PRIM_CHUNK),
+    )
+        .into_par_iter()
+        .enumerate()
+        .map(|(c, (pc, ic))| {
+            let mut k = 0;
+            for i in c * PRIM_CHUNK..c * PRIM_CHUNK + pc.len() {
+                if let Some(p) = make(i) {
+                    pc[k].write(p);
+                    ic[k].write(i as u32);
+                    k += 1;
+                }
+            }
+            k
+        })
+        .collect();
+    // Close up the gaps left by primitives without a reference
+    let mut len = 0;
+    for (c, &k) in counts.iter().enumerate() {
+        let from = c * PRIM_CHUNK;
+        if from != len {
+            prims.spare_capacity_mut().copy_within(from..from + k, len);
+            ids.spare_capacity_mut().copy_within(from..from + k, len);
+        }
+        len += k;
+    }
+    // SAFETY: the first `len` entries of both vectors were written: chunk `c` wrote its
+    // first `counts[c]` entries, and those were moved, in order, to `len` onwards
+    unsafe {
+        prims.set_len(len);
+        ids.set_len(len);
+    }
+    (prims, ids)
 }
 
 /// Cost model and leaf limits.
@@ -866,7 +918,12 @@ enum Top {
 /// its children in parallel while they are large.
 fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: &Params) -> Top {
     if c.n < PAR_SUBTREE || c.is_leaf() {
-        let mut piece = Piece::default();
+        // room for the usual tree (about n / 12 nodes and n / 4 leaves), so that the
+        // vectors seldom grow
+        let mut piece = Piece {
+            nodes: Vec::with_capacity(c.n / 8 + 1),
+            leaves: Vec::with_capacity(c.n / 2 + 1),
+        };
         let mut scratch = Scratch {
             bins: Bins::new(),
             cands: Vec::with_capacity(8 * WIDTH),
@@ -911,38 +968,84 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
     Top::Node(Box::new(node), kids)
 }
 
-/// Appends the tree `t` to `nodes` / `leaves` in depth-first pre-order; returns its
-/// reference (leaf references are `LEAF_BIT | index into leaves`).
-fn assemble(t: Top, nodes: &mut Vec<Node>, leaves: &mut Vec<(u32, u32)>) -> u32 {
+/// A part of the final node array: a node of the top or a piece (with the offsets of its
+/// nodes and leaves).
+enum Part {
+    Node(Node),
+    Piece(Vec<Node>, u32, u32),
+}
+
+/// Reference `r` of a piece whose nodes and leaves start at `nb` / `lb`.
+#[inline(always)]
+fn relocate(r: u32, nb: u32, lb: u32) -> u32 {
+    if r == EMPTY {
+        EMPTY
+    } else if r & LEAF_BIT != 0 {
+        r + lb
+    } else {
+        r + nb
+    }
+}
+
+/// Lists the parts of `t` in depth-first pre-order, appending the leaves to `leaves`;
+/// `nodes` counts the nodes placed so far. Returns the reference of `t`.
+fn place(t: Top, parts: &mut Vec<Part>, nodes: &mut usize, leaves: &mut Vec<(u32, u32)>) -> u32 {
     match t {
         Top::Piece(piece, root) => {
-            let (nb, lb) = (nodes.len() as u32, leaves.len() as u32);
-            let reloc = |r: u32| {
-                if r == EMPTY {
-                    EMPTY
-                } else if r & LEAF_BIT != 0 {
-                    r + lb
-                } else {
-                    r + nb
-                }
-            };
-            nodes.extend(piece.nodes.into_iter().map(|mut n| {
-                n.child = n.child.map(reloc);
-                n
-            }));
+            let (nb, lb) = (*nodes as u32, leaves.len() as u32);
+            *nodes += piece.nodes.len();
             leaves.extend(piece.leaves);
-            reloc(root)
+            parts.push(Part::Piece(piece.nodes, nb, lb));
+            relocate(root, nb, lb)
         }
         Top::Node(node, kids) => {
-            let idx = nodes.len();
-            nodes.push(*node);
+            let (at, idx) = (parts.len(), *nodes);
+            parts.push(Part::Node(*node));
+            *nodes += 1;
             for (k, kid) in kids.into_iter().enumerate() {
-                let r = assemble(kid, nodes, leaves);
-                set_child(&mut nodes[idx], k, r);
+                let r = place(kid, parts, nodes, leaves);
+                if let Part::Node(node) = &mut parts[at] {
+                    set_child(node, k, r);
+                }
             }
             idx as u32
         }
     }
+}
+
+/// The tree `t` as one node array in depth-first pre-order, and its leaves (references
+/// `LEAF_BIT | index into leaves`); the pieces are copied in parallel.
+fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
+    // Place the parts, then copy each into its own range of the array
+    let (mut parts, mut count, mut leaves) = (Vec::new(), 0, Vec::new());
+    place(t, &mut parts, &mut count, &mut leaves);
+    let mut nodes: Vec<Node> = Vec::with_capacity(count);
+    let mut rest = &mut nodes.spare_capacity_mut()[..count];
+    let mut jobs = Vec::with_capacity(parts.len());
+    for part in parts {
+        let len = match &part {
+            Part::Node(_) => 1,
+            Part::Piece(nodes, _, _) => nodes.len(),
+        };
+        let (out, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        rest = tail;
+        jobs.push((out, part));
+    }
+    jobs.into_par_iter().for_each(|(out, part)| match part {
+        Part::Node(node) => {
+            out[0].write(node);
+        }
+        Part::Piece(piece, nb, lb) => {
+            for (o, mut node) in out.iter_mut().zip(piece) {
+                node.child = node.child.map(|r| relocate(r, nb, lb));
+                o.write(node);
+            }
+        }
+    });
+    // SAFETY: the parts' ranges cover `..count` (their lengths add up to `count`), and
+    // every job wrote each entry of its range
+    unsafe { nodes.set_len(count) };
+    (nodes, leaves)
 }
 
 /// Builds the `WIDTH`-wide BVH over `prims` (reordered together with `ids`): binned SAH
@@ -973,9 +1076,7 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
         nodes.push(node);
         leaves.push((0, n as u32));
     } else {
-        let top = build_par(prims, ids, 0, root, p);
-        nodes.reserve(top_size_hint(&top));
-        assemble(top, &mut nodes, &mut leaves);
+        (nodes, leaves) = assemble(build_par(prims, ids, 0, root, p));
     }
     // Replace the leaf indices by the caller's references
     let refs: Vec<u32> = leaves
@@ -990,14 +1091,6 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
         }
     });
     (nodes, 0)
-}
-
-/// Nodes in a built top.
-fn top_size_hint(t: &Top) -> usize {
-    match t {
-        Top::Piece(piece, _) => piece.nodes.len(),
-        Top::Node(_, kids) => 1 + kids.iter().map(top_size_hint).sum::<usize>(),
-    }
 }
 
 /// Depth, SAH cost and leaf count of a collapsed tree. `leaf_cost(ref)` gives the
@@ -1107,6 +1200,24 @@ mod tests {
             11.0
         );
         assert_eq!(area_sse2(INF4, NINF4), 0.0);
+    }
+
+    #[test]
+    fn prim_refs_are_those_of_a_sequential_filter_map() {
+        let (prims, _) = random_prims(3 * PRIM_CHUNK + 77);
+        // none in chunk 1, every third elsewhere, the last one
+        let keep = |i: usize| {
+            !(PRIM_CHUNK..2 * PRIM_CHUNK).contains(&i) && (i % 3 == 0 || i == prims.len() - 1)
+        };
+        let make = |i: usize| keep(i).then_some(prims[i]);
+        let (got, ids) = prim_refs(prims.len(), make);
+        let want: Vec<usize> = (0..prims.len()).filter(|&i| keep(i)).collect();
+        assert_eq!(ids, want.iter().map(|&i| i as u32).collect::<Vec<_>>());
+        let want_prims: Vec<PrimRef> = want.iter().map(|&i| prims[i]).collect();
+        assert_eq!(bits(&got), bits(&want_prims));
+        assert_eq!(prim_refs(prims.len(), |_| None).0.len(), 0);
+        let (all, all_ids) = prim_refs(prims.len(), |i| Some(prims[i]));
+        assert_eq!((bits(&all), all_ids.len()), (bits(&prims), prims.len()));
     }
 
     #[test]

@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
-use super::build::{Params, PrimRef, build_wide, tree_stats};
+use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Sse2, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
@@ -328,17 +328,13 @@ impl TriangleBvh {
     /// can never be hit. An empty slice gives a BVH that nothing hits.
     pub fn build(triangles: &[[Vec3; 3]]) -> TriangleBvh {
         let t0 = Instant::now();
-        let (mut prims, mut ids): (Vec<PrimRef>, Vec<u32>) = triangles
-            .par_iter()
-            .enumerate()
-            .with_min_len(4096)
-            .filter_map(|(i, t)| {
-                is_valid_triangle(t[0], t[1], t[2]).then(|| {
-                    let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
-                    (PrimRef::new(lo.to_array(), hi.to_array()), i as u32)
-                })
+        let (mut prims, mut ids) = prim_refs(triangles.len(), |i| {
+            let t = &triangles[i];
+            is_valid_triangle(t[0], t[1], t[2]).then(|| {
+                let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+                PrimRef::new(lo.to_array(), hi.to_array())
             })
-            .unzip();
+        });
         let params = Params {
             max_leaf: 4 * MAX_LEAF_BLOCKS,
             block: 4,
