@@ -18,10 +18,11 @@ use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
 const MAX_BINS: usize = 32;
 /// Below this many primitives a subtree is built on one thread.
 const PAR_SUBTREE: usize = 4096;
-/// From this many primitives on, the bounds, binning and partition passes of a node are
-/// split over threads (in chunks of `PAR_BINNING / 4`; their results do not depend on
-/// the chunks).
-const PAR_BINNING: usize = 16384;
+/// From this many primitives on, the bounds and binning passes of a node are split over
+/// threads (in chunks of `PAR_BINNING / 4`; their results do not depend on the chunks).
+const PAR_BINNING: usize = 8192;
+/// From this many primitives on, a node is partitioned on threads.
+const PAR_PARTITION: usize = 2 * PAR_BINNING;
 /// Beyond this binary depth, splits fall back to the object median, which bounds the
 /// tree depth by `MAX_SAH_DEPTH + log2(n)` (keeps the traversal stacks fixed-size).
 const MAX_SAH_DEPTH: u32 = 40;
@@ -391,6 +392,12 @@ fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> [[i32; 4]; SMALL_SW
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
     let n = prims.len();
     let shift = p.block.trailing_zeros();
+    // A leaf that costs no more than a traversal step is cheaper than any split (a split
+    // costs the step plus its non-negative intersection costs): no sweep needed
+    let leaf = ((n + p.block - 1) >> shift) as f64 * p.isect_cost as f64;
+    if n <= p.max_leaf && leaf <= p.trav_cost as f64 {
+        return Split::Leaf;
+    }
     let blocks_of =
         std::array::from_fn::<f64, { SMALL_SWEEP + 1 }, _>(|k| ((k + p.block - 1) >> shift) as f64);
     let blocks = |k: usize| blocks_of[k];
@@ -719,7 +726,7 @@ fn split(
     }
     // Partition the primitives
     let (_, a, k) = best;
-    let par = if n >= PAR_BINNING {
+    let par = if n >= PAR_PARTITION {
         let left = bins.n[a][..k].iter().map(|&c| c as usize).sum();
         partition_par(prims, ids, &m, a, k as i32, left)
     } else {
