@@ -978,7 +978,7 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
 /// A part of the final node array: a node of the top or a piece (with the offsets of its
 /// nodes and leaves).
 enum Part {
-    Node(Node),
+    Node(Box<Node>),
     Piece(Vec<Node>, u32, u32),
 }
 
@@ -1007,7 +1007,7 @@ fn place(t: Top, parts: &mut Vec<Part>, nodes: &mut usize, leaves: &mut Vec<(u32
         }
         Top::Node(node, kids) => {
             let (at, idx) = (parts.len(), *nodes);
-            parts.push(Part::Node(*node));
+            parts.push(Part::Node(node));
             *nodes += 1;
             for (k, kid) in kids.into_iter().enumerate() {
                 let r = place(kid, parts, nodes, leaves);
@@ -1040,7 +1040,7 @@ fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
     }
     jobs.into_par_iter().for_each(|(out, part)| match part {
         Part::Node(node) => {
-            out[0].write(node);
+            out[0].write(*node);
         }
         Part::Piece(piece, nb, lb) => {
             for (o, mut node) in out.iter_mut().zip(piece) {
@@ -1214,7 +1214,8 @@ mod tests {
         let (prims, _) = random_prims(3 * PRIM_CHUNK + 77);
         // none in chunk 1, every third elsewhere, the last one
         let keep = |i: usize| {
-            !(PRIM_CHUNK..2 * PRIM_CHUNK).contains(&i) && (i % 3 == 0 || i == prims.len() - 1)
+            !(PRIM_CHUNK..2 * PRIM_CHUNK).contains(&i)
+                && (i.is_multiple_of(3) || i == prims.len() - 1)
         };
         let make = |i: usize| keep(i).then_some(prims[i]);
         let (got, ids) = prim_refs(prims.len(), make);
