@@ -18,8 +18,11 @@ use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
 const MAX_BINS: usize = 32;
 /// Below this many primitives a subtree is built on one thread.
 const PAR_SUBTREE: usize = 4096;
-/// Above this many primitives the binning pass itself is split over threads.
-const PAR_BINNING: usize = 65536;
+/// From this many primitives on, the bounds and binning passes of a node are split over
+/// threads (in chunks of `PAR_BINNING / 4`; their results do not depend on the chunks).
+const PAR_BINNING: usize = 8192;
+/// From this many primitives on, a node is partitioned on threads.
+const PAR_PARTITION: usize = 2 * PAR_BINNING;
 /// Beyond this binary depth, splits fall back to the object median, which bounds the
 /// tree depth by `MAX_SAH_DEPTH + log2(n)` (keeps the traversal stacks fixed-size).
 const MAX_SAH_DEPTH: u32 = 40;
@@ -56,6 +59,56 @@ impl PrimRef {
     }
 }
 
+/// Primitives per task of [`prim_refs`].
+const PRIM_CHUNK: usize = 4096;
+
+/// The references `make(i)` of the primitives `0..n` that have one, and their indices, in
+/// ascending order (what a sequential `filter_map` gives): written in place by parallel
+/// chunks, then closed up, so that no per-chunk vectors are concatenated.
+pub(crate) fn prim_refs(
+    n: usize,
+    make: impl Fn(usize) -> Option<PrimRef> + Sync,
+) -> (Vec<PrimRef>, Vec<u32>) {
+    let mut prims: Vec<PrimRef> = Vec::with_capacity(n);
+    let mut ids: Vec<u32> = Vec::with_capacity(n);
+    // Each chunk writes its primitives with a reference to its own start
+    let counts: Vec<usize> = (
+        prims.spare_capacity_mut()[..n].par_chunks_mut(PRIM_CHUNK),
+        ids.spare_capacity_mut()[..n].par_chunks_mut(PRIM_CHUNK),
+    )
+        .into_par_iter()
+        .enumerate()
+        .map(|(c, (pc, ic))| {
+            let mut k = 0;
+            for i in c * PRIM_CHUNK..c * PRIM_CHUNK + pc.len() {
+                if let Some(p) = make(i) {
+                    pc[k].write(p);
+                    ic[k].write(i as u32);
+                    k += 1;
+                }
+            }
+            k
+        })
+        .collect();
+    // Close up the gaps left by primitives without a reference
+    let mut len = 0;
+    for (c, &k) in counts.iter().enumerate() {
+        let from = c * PRIM_CHUNK;
+        if from != len {
+            prims.spare_capacity_mut().copy_within(from..from + k, len);
+            ids.spare_capacity_mut().copy_within(from..from + k, len);
+        }
+        len += k;
+    }
+    // SAFETY: the first `len` entries of both vectors were written: chunk `c` wrote its
+    // first `counts[c]` entries, and those were moved, in order, to `len` onwards
+    unsafe {
+        prims.set_len(len);
+        ids.set_len(len);
+    }
+    (prims, ids)
+}
+
 /// Cost model and leaf limits.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Params {
@@ -68,13 +121,52 @@ pub(crate) struct Params {
 
 /// Half the surface area, in f64: boxes the scene validator accepts (coordinates up
 /// to `f32::MAX`) have extents and areas beyond the f32 range, and an infinite cost
-/// would make every split look alike.
+/// would make every split look alike. (An empty box has area 0.)
 #[inline(always)]
 pub(crate) fn area(lo: f32x4, hi: f32x4) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        area_sse2(lo, hi)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        area_scalar(lo, hi)
+    }
+}
+
+/// [`area`] in scalar code.
+#[cfg(any(test, not(target_arch = "x86_64")))]
+#[inline(always)]
+fn area_scalar(lo: f32x4, hi: f32x4) -> f64 {
     let (l, h) = (lo.to_array(), hi.to_array());
     let d = |a: usize| (h[a] as f64 - l[a] as f64).max(0.0);
     let (dx, dy, dz) = (d(0), d(1), d(2));
     dx * dy + dy * dz + dz * dx
+}
+
+/// [`area`] with the same f64 operations in the same order as [`area_scalar`] (so the
+/// same result), two lanes at a time: it runs for every candidate split.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+fn area_sse2(lo: f32x4, hi: f32x4) -> f64 {
+    use std::arch::x86_64::*;
+    // SAFETY: SSE2 is part of the x86_64 baseline; each load reads the 4 lanes of a vector
+    unsafe {
+        let (lo, hi) = (
+            _mm_loadu_ps(lo.as_array().as_ptr()),
+            _mm_loadu_ps(hi.as_array().as_ptr()),
+        );
+        // (dx, dy) and (dz, 0), each max(h - l, 0) in f64
+        let zero = _mm_setzero_pd();
+        let dxy = _mm_max_pd(_mm_sub_pd(_mm_cvtps_pd(hi), _mm_cvtps_pd(lo)), zero);
+        let (hz, lz) = (_mm_movehl_ps(hi, hi), _mm_movehl_ps(lo, lo));
+        let dz = _mm_max_sd(_mm_sub_sd(_mm_cvtps_pd(hz), _mm_cvtps_pd(lz)), zero);
+        // (dx*dy, dy*dz), then their sum plus dz*dx
+        let dyz = _mm_unpacklo_pd(_mm_unpackhi_pd(dxy, dxy), dz);
+        let p = _mm_mul_pd(dxy, dyz);
+        let s = _mm_add_sd(p, _mm_unpackhi_pd(p, p));
+        _mm_cvtsd_f64(_mm_add_sd(s, _mm_mul_sd(dz, dxy)))
+    }
 }
 
 /// Centroid of a primitive, halved on both corners so that it cannot overflow.
@@ -300,6 +392,12 @@ fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> [[i32; 4]; SMALL_SW
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
     let n = prims.len();
     let shift = p.block.trailing_zeros();
+    // A leaf that costs no more than a traversal step is cheaper than any split (a split
+    // costs the step plus its non-negative intersection costs): no sweep needed
+    let leaf = ((n + p.block - 1) >> shift) as f64 * p.isect_cost as f64;
+    if n <= p.max_leaf && leaf <= p.trav_cost as f64 {
+        return Split::Leaf;
+    }
     let blocks_of =
         std::array::from_fn::<f64, { SMALL_SWEEP + 1 }, _>(|k| ((k + p.block - 1) >> shift) as f64);
     let blocks = |k: usize| blocks_of[k];
@@ -467,6 +565,118 @@ fn partition(
     (i, li, ri)
 }
 
+/// Primitives per task of the parallel partition: fixed, so that the result does not
+/// depend on the thread count.
+const PAR_CHUNK: usize = PAR_BINNING / 4;
+
+/// [`partition`] over rayon chunks, with the same result, given the size `left` of the
+/// left side (from the bin counts). Hoare's loop swaps the `j`-th right-goer before `left`
+/// (in ascending order) with the `j`-th left-goer from `left` on (in descending order): the
+/// chunks find those misplaced primitives in parallel, then the pairs are exchanged in
+/// parallel. `None` if the counts disagree with `left` (then nothing was moved).
+fn partition_par(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+    left: usize,
+) -> Option<(usize, Info, Info)> {
+    let goes_left = |pr: &PrimRef| m.bin(pr)[a] < k;
+    // Classify each chunk of both sides: bounds of its left- and right-goers, and the
+    // (chunk-local) positions of its misplaced primitives, ascending
+    let (pa, pb) = prims.split_at(left);
+    let scan = |chunk: &[PrimRef], in_left: bool| {
+        let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+        let mut misplaced = Vec::new();
+        for (i, pr) in chunk.iter().enumerate() {
+            let l = goes_left(pr);
+            if l {
+                li.grow(pr);
+            } else {
+                ri.grow(pr);
+            }
+            if l != in_left {
+                misplaced.push(i as u32);
+            }
+        }
+        (li, ri, misplaced)
+    };
+    let (sa, sb): (Vec<_>, Vec<_>) = rayon::join(
+        || pa.par_chunks(PAR_CHUNK).map(|c| scan(c, true)).collect(),
+        || pb.par_chunks(PAR_CHUNK).map(|c| scan(c, false)).collect(),
+    );
+    let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+    for (l, r, _) in sa.iter().chain(&sb) {
+        li = li.merge(*l);
+        ri = ri.merge(*r);
+    }
+    // Global positions of the misplaced primitives: ascending on the left side,
+    // descending on the right side (the j-th of each are exchanged)
+    let global = |s: &[(Info, Info, Vec<u32>)], base: usize| -> Vec<usize> {
+        let mut out = Vec::with_capacity(s.iter().map(|c| c.2.len()).sum());
+        for (c, (_, _, pos)) in s.iter().enumerate() {
+            out.extend(pos.iter().map(|&i| base + c * PAR_CHUNK + i as usize));
+        }
+        out
+    };
+    let from_left = global(&sa, 0);
+    let mut from_right = global(&sb, left);
+    if from_left.len() != from_right.len() {
+        return None;
+    }
+    from_right.reverse();
+    // Copy out the values that move, then write each into its partner's place
+    let take = |pos: &[usize]| -> Vec<(PrimRef, u32)> {
+        pos.par_iter()
+            .with_min_len(4096)
+            .map(|&i| (prims[i], ids[i]))
+            .collect()
+    };
+    let (vals_left, vals_right) = (take(&from_left), take(&from_right));
+    let (pa, pb) = prims.split_at_mut(left);
+    let (ia, ib) = ids.split_at_mut(left);
+    let put = |pc: &mut [PrimRef], ic: &mut [u32], pos: &[u32], vals: &[(PrimRef, u32)]| {
+        for (&i, &(pr, id)) in pos.iter().zip(vals) {
+            (pc[i as usize], ic[i as usize]) = (pr, id);
+        }
+    };
+    // left side, chunk c: its misplaced take the right side's values in the same order
+    let mut at = 0;
+    let mut jobs_left = Vec::with_capacity(sa.len());
+    for (_, _, pos) in &sa {
+        jobs_left.push((pos.as_slice(), &vals_right[at..at + pos.len()]));
+        at += pos.len();
+    }
+    // right side, chunk c: its misplaced (ascending) are the tail of the descending list
+    let mut end = vals_left.len();
+    let mut jobs_right = Vec::with_capacity(sb.len());
+    for (_, _, pos) in &sb {
+        jobs_right.push((pos.as_slice(), end - pos.len()..end));
+        end -= pos.len();
+    }
+    rayon::join(
+        || {
+            (pa.par_chunks_mut(PAR_CHUNK), ia.par_chunks_mut(PAR_CHUNK))
+                .into_par_iter()
+                .zip(jobs_left)
+                .for_each(|((pc, ic), (pos, vals))| put(pc, ic, pos, vals))
+        },
+        || {
+            (pb.par_chunks_mut(PAR_CHUNK), ib.par_chunks_mut(PAR_CHUNK))
+                .into_par_iter()
+                .zip(jobs_right)
+                .for_each(|((pc, ic), (pos, range))| {
+                    // the descending list's entries for this chunk, in ascending order
+                    let vals: Vec<(PrimRef, u32)> =
+                        vals_left[range].iter().rev().copied().collect();
+                    put(pc, ic, pos, &vals)
+                })
+        },
+    );
+    Some((left, li, ri))
+}
+
 /// Decides how to treat a node and reorders its primitives for a split.
 fn split(
     prims: &mut [PrimRef],
@@ -516,7 +726,13 @@ fn split(
     }
     // Partition the primitives
     let (_, a, k) = best;
-    let (mid, li, ri) = partition(prims, ids, &m, a, k as i32);
+    let par = if n >= PAR_PARTITION {
+        let left = bins.n[a][..k].iter().map(|&c| c as usize).sum();
+        partition_par(prims, ids, &m, a, k as i32, left)
+    } else {
+        None
+    };
+    let (mid, li, ri) = par.unwrap_or_else(|| partition(prims, ids, &m, a, k as i32));
     if mid == 0 || mid == n {
         median_split(prims, p)
     } else {
@@ -709,7 +925,12 @@ enum Top {
 /// its children in parallel while they are large.
 fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: &Params) -> Top {
     if c.n < PAR_SUBTREE || c.is_leaf() {
-        let mut piece = Piece::default();
+        // room for the usual tree (about n / 12 nodes and n / 4 leaves), so that the
+        // vectors seldom grow
+        let mut piece = Piece {
+            nodes: Vec::with_capacity(c.n / 8 + 1),
+            leaves: Vec::with_capacity(c.n / 2 + 1),
+        };
         let mut scratch = Scratch {
             bins: Bins::new(),
             cands: Vec::with_capacity(8 * WIDTH),
@@ -754,38 +975,84 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
     Top::Node(Box::new(node), kids)
 }
 
-/// Appends the tree `t` to `nodes` / `leaves` in depth-first pre-order; returns its
-/// reference (leaf references are `LEAF_BIT | index into leaves`).
-fn assemble(t: Top, nodes: &mut Vec<Node>, leaves: &mut Vec<(u32, u32)>) -> u32 {
+/// A part of the final node array: a node of the top or a piece (with the offsets of its
+/// nodes and leaves).
+enum Part {
+    Node(Box<Node>),
+    Piece(Vec<Node>, u32, u32),
+}
+
+/// Reference `r` of a piece whose nodes and leaves start at `nb` / `lb`.
+#[inline(always)]
+fn relocate(r: u32, nb: u32, lb: u32) -> u32 {
+    if r == EMPTY {
+        EMPTY
+    } else if r & LEAF_BIT != 0 {
+        r + lb
+    } else {
+        r + nb
+    }
+}
+
+/// Lists the parts of `t` in depth-first pre-order, appending the leaves to `leaves`;
+/// `nodes` counts the nodes placed so far. Returns the reference of `t`.
+fn place(t: Top, parts: &mut Vec<Part>, nodes: &mut usize, leaves: &mut Vec<(u32, u32)>) -> u32 {
     match t {
         Top::Piece(piece, root) => {
-            let (nb, lb) = (nodes.len() as u32, leaves.len() as u32);
-            let reloc = |r: u32| {
-                if r == EMPTY {
-                    EMPTY
-                } else if r & LEAF_BIT != 0 {
-                    r + lb
-                } else {
-                    r + nb
-                }
-            };
-            nodes.extend(piece.nodes.into_iter().map(|mut n| {
-                n.child = n.child.map(reloc);
-                n
-            }));
+            let (nb, lb) = (*nodes as u32, leaves.len() as u32);
+            *nodes += piece.nodes.len();
             leaves.extend(piece.leaves);
-            reloc(root)
+            parts.push(Part::Piece(piece.nodes, nb, lb));
+            relocate(root, nb, lb)
         }
         Top::Node(node, kids) => {
-            let idx = nodes.len();
-            nodes.push(*node);
+            let (at, idx) = (parts.len(), *nodes);
+            parts.push(Part::Node(node));
+            *nodes += 1;
             for (k, kid) in kids.into_iter().enumerate() {
-                let r = assemble(kid, nodes, leaves);
-                set_child(&mut nodes[idx], k, r);
+                let r = place(kid, parts, nodes, leaves);
+                if let Part::Node(node) = &mut parts[at] {
+                    set_child(node, k, r);
+                }
             }
             idx as u32
         }
     }
+}
+
+/// The tree `t` as one node array in depth-first pre-order, and its leaves (references
+/// `LEAF_BIT | index into leaves`); the pieces are copied in parallel.
+fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
+    // Place the parts, then copy each into its own range of the array
+    let (mut parts, mut count, mut leaves) = (Vec::new(), 0, Vec::new());
+    place(t, &mut parts, &mut count, &mut leaves);
+    let mut nodes: Vec<Node> = Vec::with_capacity(count);
+    let mut rest = &mut nodes.spare_capacity_mut()[..count];
+    let mut jobs = Vec::with_capacity(parts.len());
+    for part in parts {
+        let len = match &part {
+            Part::Node(_) => 1,
+            Part::Piece(nodes, _, _) => nodes.len(),
+        };
+        let (out, tail) = std::mem::take(&mut rest).split_at_mut(len);
+        rest = tail;
+        jobs.push((out, part));
+    }
+    jobs.into_par_iter().for_each(|(out, part)| match part {
+        Part::Node(node) => {
+            out[0].write(*node);
+        }
+        Part::Piece(piece, nb, lb) => {
+            for (o, mut node) in out.iter_mut().zip(piece) {
+                node.child = node.child.map(|r| relocate(r, nb, lb));
+                o.write(node);
+            }
+        }
+    });
+    // SAFETY: the parts' ranges cover `..count` (their lengths add up to `count`), and
+    // every job wrote each entry of its range
+    unsafe { nodes.set_len(count) };
+    (nodes, leaves)
 }
 
 /// Builds the `WIDTH`-wide BVH over `prims` (reordered together with `ids`): binned SAH
@@ -816,9 +1083,7 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
         nodes.push(node);
         leaves.push((0, n as u32));
     } else {
-        let top = build_par(prims, ids, 0, root, p);
-        nodes.reserve(top_size_hint(&top));
-        assemble(top, &mut nodes, &mut leaves);
+        (nodes, leaves) = assemble(build_par(prims, ids, 0, root, p));
     }
     // Replace the leaf indices by the caller's references
     let refs: Vec<u32> = leaves
@@ -833,14 +1098,6 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
         }
     });
     (nodes, 0)
-}
-
-/// Nodes in a built top.
-fn top_size_hint(t: &Top) -> usize {
-    match t {
-        Top::Piece(piece, _) => piece.nodes.len(),
-        Top::Node(_, kids) => 1 + kids.iter().map(top_size_hint).sum::<usize>(),
-    }
 }
 
 /// Depth, SAH cost and leaf count of a collapsed tree. `leaf_cost(ref)` gives the
@@ -889,4 +1146,109 @@ pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
         }
     }
     (max_depth, sah, leaves)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Boxes of random size at random places (xorshift), with their ids.
+    fn random_prims(n: usize) -> (Vec<PrimRef>, Vec<u32>) {
+        let mut s = 0x9e37_79b9_u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            (s >> 8) as f32 / (1 << 24) as f32
+        };
+        let prims = (0..n)
+            .map(|_| {
+                let lo = [rnd(), rnd(), rnd()];
+                let size = 0.05 * rnd();
+                PrimRef::new(lo, lo.map(|x| x + size))
+            })
+            .collect();
+        (prims, (0..n as u32).collect())
+    }
+
+    fn bits(p: &[PrimRef]) -> Vec<[u32; 8]> {
+        p.iter()
+            .map(|p| {
+                let (l, h) = (p.lo.to_array(), p.hi.to_array());
+                std::array::from_fn(|i| if i < 4 { l[i] } else { h[i - 4] }.to_bits())
+            })
+            .collect()
+    }
+
+    fn info_bits(i: &Info) -> [[u32; 4]; 4] {
+        [i.lo, i.hi, i.clo, i.chi].map(|v| v.to_array().map(f32::to_bits))
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn sse2_area_is_the_scalar_area_bit_for_bit() {
+        let (prims, _) = random_prims(10_000);
+        let mut boxes: Vec<(f32x4, f32x4)> = prims.iter().map(|p| (p.lo, p.hi)).collect();
+        let big = f32::MAX;
+        let corner = |x: f32, y: f32, z: f32| f32x4::from([x, y, z, 0.0]);
+        boxes.extend([
+            (corner(-big, -big, -big), corner(big, big, big)),
+            (corner(-1e30, 0.0, 0.0), corner(1e30, 1e-30, 3.0)),
+            (corner(1.0, 2.0, 3.0), corner(1.0, 2.0, 3.0)),
+            (INF4, NINF4),
+            (corner(0.0, 0.0, 0.0), corner(-1.0, 2.0, 2.0)),
+        ]);
+        for (lo, hi) in boxes {
+            let (v, s) = (area_sse2(lo, hi), area_scalar(lo, hi));
+            assert_eq!(v.to_bits(), s.to_bits(), "{lo:?} {hi:?}: {v} {s}");
+        }
+        assert_eq!(
+            area_sse2(corner(0.0, 0.0, 0.0), corner(1.0, 2.0, 3.0)),
+            11.0
+        );
+        assert_eq!(area_sse2(INF4, NINF4), 0.0);
+    }
+
+    #[test]
+    fn prim_refs_are_those_of_a_sequential_filter_map() {
+        let (prims, _) = random_prims(3 * PRIM_CHUNK + 77);
+        // none in chunk 1, every third elsewhere, the last one
+        let keep = |i: usize| {
+            !(PRIM_CHUNK..2 * PRIM_CHUNK).contains(&i)
+                && (i.is_multiple_of(3) || i == prims.len() - 1)
+        };
+        let make = |i: usize| keep(i).then_some(prims[i]);
+        let (got, ids) = prim_refs(prims.len(), make);
+        let want: Vec<usize> = (0..prims.len()).filter(|&i| keep(i)).collect();
+        assert_eq!(ids, want.iter().map(|&i| i as u32).collect::<Vec<_>>());
+        let want_prims: Vec<PrimRef> = want.iter().map(|&i| prims[i]).collect();
+        assert_eq!(bits(&got), bits(&want_prims));
+        assert_eq!(prim_refs(prims.len(), |_| None).0.len(), 0);
+        let (all, all_ids) = prim_refs(prims.len(), |i| Some(prims[i]));
+        assert_eq!((bits(&all), all_ids.len()), (bits(&prims), prims.len()));
+    }
+
+    #[test]
+    fn parallel_partition_moves_every_primitive_where_the_sequential_one_does() {
+        let (prims, ids) = random_prims(3 * PAR_CHUNK + 123);
+        let m = Mapping::new(&info_seq(&prims), MAX_BINS);
+        for (a, k) in [(0, 12), (1, 16), (2, 20)] {
+            let left = prims.iter().filter(|p| m.bin(p)[a] < k).count();
+            assert!(PAR_CHUNK < left && left < prims.len() - PAR_CHUNK, "{left}");
+            let (mut sp, mut si) = (prims.clone(), ids.clone());
+            let (mid, li, ri) = partition(&mut sp, &mut si, &m, a, k);
+            let (mut pp, mut pi) = (prims.clone(), ids.clone());
+            let par = partition_par(&mut pp, &mut pi, &m, a, k, left);
+            let (pmid, pli, pri) = par.expect("the left count is right");
+            assert_eq!((mid, pmid), (left, left));
+            assert_eq!(si, pi, "axis {a}, bin {k}");
+            assert_eq!(bits(&sp), bits(&pp));
+            assert_eq!(info_bits(&li), info_bits(&pli));
+            assert_eq!(info_bits(&ri), info_bits(&pri));
+            // a wrong left count is refused before anything moves
+            let (mut wp, mut wi) = (prims.clone(), ids.clone());
+            assert!(partition_par(&mut wp, &mut wi, &m, a, k, left + 1).is_none());
+            assert_eq!((bits(&wp), wi), (bits(&prims), ids.clone()));
+        }
+    }
 }
