@@ -15,25 +15,58 @@
 //!   the normal `(0, 1, 0)`, `u = x`, `v = −z`;
 //! - cuboid: each face shows the whole image, upright seen from outside (top and bottom faces:
 //!   `u` along x).
+//!
+//! **Mip-mapping.** A `Trilinear` binding (the default) reads a minified texture from its mip
+//! pyramid (2 × 2 box levels, built once per image and encoding, on decoded values), at the
+//! level of detail of the ray's footprint: a ray cone (Akenine-Möller et al. 2019, "Texture
+//! Level of Detail Strategies for Real-Time Ray Tracing") whose width is the pixel spread angle
+//! times the distance travelled, divided by the cosine at the surface, measured in texels with
+//! the surface's texture-coordinate density there. Where the footprint is at most one texel
+//! (magnification), the lookup is the exact bilinear one of the image itself. Cut-outs always
+//! read the image itself: a coarser alpha would make thin leaves vanish.
 
 use std::sync::Arc;
 
 use glam::{Vec2, Vec3, Vec4};
 
 use super::{FlatScene, Object, ObjectShape};
-use crate::scene::texture::{TextureBinding, TextureImage, TextureSlot, TextureStore, Wrap};
+use crate::scene::texture::{
+    Filter, MipLevel, TextureBinding, TextureImage, TextureSlot, TextureStore, Wrap,
+};
 use crate::scene::{Encoding, Material};
 
 /// Alpha below this cuts a surface out.
 pub const CUTOUT_ALPHA: f32 = 0.5;
 
+/// Levels of detail up to this read the full-resolution image alone: a footprint of one texel
+/// give or take rounding is not minified.
+pub const MAGNIFIED_LOD: f32 = 1.0 / 256.0;
+
 /// The textures of a flat scene, with the decoding of its encoding.
 #[derive(Debug, Clone)]
 pub struct FlatTextures {
     images: Vec<Arc<TextureImage>>,
+    /// Per image: its mip levels 1, 2, … for this encoding, where a trilinear binding uses it.
+    mips: Vec<Option<Arc<Vec<MipLevel>>>>,
     bindings: Vec<TextureBinding>,
     /// 8-bit texel value → coefficient.
     decode: [f32; 256],
+}
+
+/// The footprint of a ray cone where it hits a surface, as texture lookups need it: `log2` of
+/// its width in texture-coordinate units (before a binding's `scale`). Minus infinity is a
+/// point: the exact bilinear lookup.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Footprint {
+    /// `log2(width · uv units per world unit)`.
+    pub log2_uv_width: f32,
+}
+
+impl Footprint {
+    /// No width: every lookup reads the full-resolution image.
+    pub const POINT: Footprint = Footprint {
+        log2_uv_width: f32::NEG_INFINITY,
+    };
 }
 
 impl Default for FlatTextures {
@@ -62,11 +95,41 @@ impl FlatTextures {
                 Encoding::Srgb => srgb_to_linear(c),
             };
         }
+        // The mip levels of every image a trilinear binding reads, built once per encoding.
+        let which = usize::from(encoding == Encoding::Srgb);
+        let mips = store
+            .images
+            .iter()
+            .enumerate()
+            .map(|(i, image)| {
+                let trilinear = store
+                    .bindings
+                    .iter()
+                    .any(|b| b.image as usize == i && b.filter == Filter::Trilinear);
+                trilinear.then(|| {
+                    Arc::clone(
+                        image.mips.by_encoding[which]
+                            .get_or_init(|| Arc::new(build_mips(image, &decode))),
+                    )
+                })
+            })
+            .collect();
         FlatTextures {
             images: store.images.clone(),
+            mips,
             bindings: store.bindings.clone(),
             decode,
         }
+    }
+
+    /// Bytes held by the mip levels (beyond the images themselves).
+    pub fn mip_bytes(&self) -> usize {
+        self.mips
+            .iter()
+            .flatten()
+            .flat_map(|levels| levels.iter())
+            .map(|l| l.texels.len() * std::mem::size_of::<[u16; 4]>())
+            .sum()
     }
 
     /// Whether no material has a texture.
@@ -82,19 +145,65 @@ impl FlatTextures {
         Some(self.bilinear(image, binding, uv, true))
     }
 
+    /// The filtered value of a slot at `uv` for a ray footprint: bilinear in the image where
+    /// the footprint is at most a texel (or the binding is `Bilinear`), else trilinear between
+    /// the two mip levels around the footprint's level of detail. `None` without a texture.
+    pub fn sample_footprint(
+        &self,
+        slot: TextureSlot,
+        uv: Vec2,
+        footprint: Footprint,
+    ) -> Option<Vec4> {
+        let binding = self.bindings.get(slot.get()?)?;
+        let image = self.images.get(binding.image as usize)?;
+        let level0 = || self.bilinear(image, binding, uv, true);
+        let Some(mips) = self
+            .mips
+            .get(binding.image as usize)
+            .and_then(Option::as_ref)
+        else {
+            return Some(level0());
+        };
+        if binding.filter == Filter::Bilinear {
+            return Some(level0());
+        }
+        // Level of detail: log2 of the texels the footprint spans (geometric mean of the axes).
+        let texels_per_uv =
+            (image.width as f32 * binding.scale.x) * (image.height as f32 * binding.scale.y);
+        let lod = footprint.log2_uv_width + 0.5 * texels_per_uv.abs().log2();
+        // Magnification, a footprint within rounding of one texel (and NaN): the exact
+        // bilinear lookup.
+        if !(lod > MAGNIFIED_LOD) {
+            return Some(level0());
+        }
+        let lod = lod.min(mips.len() as f32);
+        let coarse = lod.floor();
+        let blend = lod - coarse;
+        let level = |k: usize| -> Vec4 {
+            match k.checked_sub(1) {
+                None => level0(),
+                Some(i) => {
+                    let l = &mips[i];
+                    bilinear_in(l.width, l.height, binding, uv, |t: usize| {
+                        Vec4::from_array(l.texels[t].map(f32::from)) / 65535.0
+                    })
+                }
+            }
+        };
+        let k = coarse as usize;
+        let a = level(k);
+        Some(if blend > 0.0 {
+            a.lerp(level(k + 1), blend)
+        } else {
+            a
+        })
+    }
+
     /// Bilinear filtering of `image` as `b` uses it; `decode`: RGB through the encoding's
     /// decoding (coefficients), else raw `t / 255` (masks).
     fn bilinear(&self, image: &TextureImage, b: &TextureBinding, uv: Vec2, decode: bool) -> Vec4 {
-        let uv = uv * b.scale + b.offset;
-        // Texel centres sit at half-integers; v = 1 is the image's top row.
-        let x = uv.x * image.width as f32 - 0.5;
-        let y = (1.0 - uv.y) * image.height as f32 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
-        let (fx, fy) = (x - x0, y - y0);
-        let texel = |xi: f32, yi: f32| -> Vec4 {
-            let i = wrap(xi, image.width, b.wrap);
-            let j = wrap(yi, image.height, b.wrap);
-            let t = image.texels[j * image.width as usize + i];
+        bilinear_in(image.width, image.height, b, uv, |i: usize| {
+            let t = image.texels[i];
             if decode {
                 Vec4::new(
                     self.decode[t[0] as usize],
@@ -105,23 +214,25 @@ impl FlatTextures {
             } else {
                 Vec4::from_array(t.map(f32::from)) / 255.0
             }
-        };
-        let top = texel(x0, y0).lerp(texel(x0 + 1.0, y0), fx);
-        let bottom = texel(x0, y0 + 1.0).lerp(texel(x0 + 1.0, y0 + 1.0), fx);
-        top.lerp(bottom, fy)
+        })
     }
 
     /// The material at a point with texture coordinates `uv`: each mapped coefficient replaced
-    /// by its texture's value there.
+    /// by its texture's value there (the full-resolution image: no footprint).
     pub fn apply(&self, material: &Material, uv: Vec2) -> Material {
+        self.apply_footprint(material, uv, Footprint::POINT)
+    }
+
+    /// [`apply`](Self::apply) for a ray footprint: minified maps read their mip levels.
+    pub fn apply_footprint(&self, material: &Material, uv: Vec2, footprint: Footprint) -> Material {
         let mut m = *material;
-        if let Some(t) = self.sample(material.ambient_map, uv) {
+        if let Some(t) = self.sample_footprint(material.ambient_map, uv, footprint) {
             m.ambient = t.truncate();
         }
-        if let Some(t) = self.sample(material.diffuse_map, uv) {
+        if let Some(t) = self.sample_footprint(material.diffuse_map, uv, footprint) {
             m.diffuse = t.truncate();
         }
-        if let Some(t) = self.sample(material.specular_map, uv) {
+        if let Some(t) = self.sample_footprint(material.specular_map, uv, footprint) {
             m.specular = t.truncate();
         }
         m
@@ -207,6 +318,174 @@ pub fn keeps_hit(scene: &FlatScene, object: &Object, prim: u32, u: f32, v: f32) 
     !scene.textures.cut_out(material, uv)
 }
 
+/// Bilinear filtering of a `width × height` level as `b` uses it, `texel(row-major index)`
+/// giving its values.
+#[inline]
+fn bilinear_in(
+    width: u32,
+    height: u32,
+    b: &TextureBinding,
+    uv: Vec2,
+    texel: impl Fn(usize) -> Vec4,
+) -> Vec4 {
+    let uv = uv * b.scale + b.offset;
+    // Texel centres sit at half-integers; v = 1 is the image's top row.
+    let x = uv.x * width as f32 - 0.5;
+    let y = (1.0 - uv.y) * height as f32 - 0.5;
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let at = |xi: f32, yi: f32| -> Vec4 {
+        let i = wrap(xi, width, b.wrap);
+        let j = wrap(yi, height, b.wrap);
+        texel(j * width as usize + i)
+    };
+    let top = at(x0, y0).lerp(at(x0 + 1.0, y0), fx);
+    let bottom = at(x0, y0 + 1.0).lerp(at(x0 + 1.0, y0 + 1.0), fx);
+    top.lerp(bottom, fy)
+}
+
+/// The mip levels 1, 2, … of `image` (values through `decode`, alpha `t / 255`), down to
+/// 1 × 1. Each level halves each edge (rounding down, at least 1) and each of its texels is the
+/// box average of the finer texels it covers: a 2 × 2 box for even edges, fractional weights
+/// for odd ones (so a non-power-of-two image keeps its mean). Wrap modes need no special
+/// case: the boxes lie inside the image.
+pub fn build_mips(image: &TextureImage, decode: &[f32; 256]) -> Vec<MipLevel> {
+    let level0 = |i: usize| {
+        let t = image.texels[i];
+        [
+            decode[t[0] as usize],
+            decode[t[1] as usize],
+            decode[t[2] as usize],
+            f32::from(t[3]) / 255.0,
+        ]
+    };
+    let mut levels: Vec<MipLevel> = Vec::new();
+    let (mut w, mut h) = (image.width as usize, image.height as usize);
+    while w > 1 || h > 1 {
+        let (nw, nh) = ((w / 2).max(1), (h / 2).max(1));
+        let texels = match levels.last() {
+            None => downsample(w, h, nw, nh, level0),
+            Some(finer) => downsample(w, h, nw, nh, |i| {
+                finer.texels[i].map(|c| f32::from(c) / 65535.0)
+            }),
+        };
+        levels.push(MipLevel {
+            width: nw as u32,
+            height: nh as u32,
+            texels,
+        });
+        (w, h) = (nw, nh);
+    }
+    levels
+}
+
+/// For each of `m` coarse texels along an edge of `n` fine texels, the fine texels it covers
+/// and their weights (summing to 1): a box `n / m` fine texels wide.
+fn box_taps(n: usize, m: usize) -> Vec<Vec<(usize, f32)>> {
+    let ratio = n as f64 / m as f64;
+    (0..m)
+        .map(|i| {
+            let (a, b) = (i as f64 * ratio, (i + 1) as f64 * ratio);
+            (a.floor() as usize..(b.ceil() as usize).min(n))
+                .filter_map(|j| {
+                    let cover = b.min(j as f64 + 1.0) - a.max(j as f64);
+                    (cover > 0.0).then_some((j, (cover / ratio) as f32))
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// One mip step: a `w × h` level (texel `i` row-major from `fine`) box-filtered to `nw × nh`,
+/// quantised to 16 bits.
+fn downsample(
+    w: usize,
+    h: usize,
+    nw: usize,
+    nh: usize,
+    fine: impl Fn(usize) -> [f32; 4],
+) -> Vec<[u16; 4]> {
+    let (xs, ys) = (box_taps(w, nw), box_taps(h, nh));
+    let mut out = Vec::with_capacity(nw * nh);
+    for row in &ys {
+        for column in &xs {
+            let mut sum = [0.0f32; 4];
+            for &(j, wy) in row {
+                for &(i, wx) in column {
+                    let t = fine(j * w + i);
+                    for c in 0..4 {
+                        sum[c] += wx * wy * t[c];
+                    }
+                }
+            }
+            out.push(sum.map(|c| (c.clamp(0.0, 1.0) * 65535.0).round() as u16));
+        }
+    }
+    out
+}
+
+/// The footprint at a hit on `object` (triangle `prim` of a mesh, object-space point `local`)
+/// of a ray cone `width` world units wide there, measured along the surface: its width in
+/// texture coordinates, from the mapping's density at that point.
+pub fn footprint(
+    scene: &FlatScene,
+    object: &Object,
+    prim: u32,
+    local: Vec3,
+    width: f32,
+) -> Footprint {
+    // Texture-coordinate units per object-space unit (geometric mean of the two directions).
+    let uv_per_unit = match object.shape {
+        ObjectShape::Sphere { radius } => {
+            // u spans the circumference of the latitude circle, v half a great circle.
+            let cos_latitude = (1.0 - (local.y / radius).powi(2)).max(1e-6).sqrt();
+            let du = 1.0 / (std::f32::consts::TAU * radius * cos_latitude);
+            let dv = 1.0 / (std::f32::consts::PI * radius);
+            (du * dv).sqrt()
+        }
+        ObjectShape::Plane { .. } => 1.0,
+        ObjectShape::Cuboid { half } => {
+            // The face's two axes each span one texture width.
+            let q = (local / half).abs();
+            let (a, b) = if q.x >= q.y && q.x >= q.z {
+                (half.z, half.y)
+            } else if q.y >= q.z {
+                (half.x, half.z)
+            } else {
+                (half.x, half.y)
+            };
+            1.0 / (4.0 * a * b).sqrt()
+        }
+        ObjectShape::Triangle { corners: [a, b, c] } => {
+            // (0, 0), (1, 0), (0, 1): half a unit of texture area.
+            (1.0 / (b - a).cross(c - a).length()).sqrt()
+        }
+        ObjectShape::Mesh { mesh } => {
+            let m = &scene.meshes[mesh as usize];
+            match (
+                m.uvs.as_ref().and_then(|uvs| uvs.get(prim as usize)),
+                m.triangles.get(prim as usize),
+            ) {
+                (Some(uv), Some(p)) => {
+                    let uv_area = (uv[1] - uv[0]).perp_dot(uv[2] - uv[0]).abs();
+                    let area = (p[1] - p[0]).cross(p[2] - p[0]).length();
+                    (uv_area / area).sqrt()
+                }
+                _ => 0.0,
+            }
+        }
+    };
+    // Object units per world unit: the transform's mean scale.
+    let scale = if object.identity {
+        1.0
+    } else {
+        object.to_world.matrix3.determinant().abs().cbrt()
+    };
+    Footprint {
+        log2_uv_width: (width * uv_per_unit / scale).log2(),
+    }
+}
+
 /// A texel index from a (floor'd) texel coordinate, by wrap mode.
 fn wrap(i: f32, size: u32, mode: Wrap) -> usize {
     let n = size as f32;
@@ -282,19 +561,18 @@ mod tests {
 
     fn store_2x2(texels: [[u8; 4]; 4], wrap_mode: Wrap) -> (TextureStore, TextureSlot) {
         let mut store = TextureStore::default();
-        store.images.push(Arc::new(TextureImage {
-            path: "t.png".into(),
-            width: 2,
-            height: 2,
-            texels: texels.to_vec(),
-            cuts_out: texels.iter().any(|t| t[3] < 128),
-            has_alpha: texels.iter().any(|t| t[3] < 255),
-        }));
+        store.images.push(Arc::new(TextureImage::new(
+            "t.png".into(),
+            2,
+            2,
+            texels.to_vec(),
+        )));
         let slot = store.bind(TextureBinding {
             image: 0,
             scale: Vec2::ONE,
             offset: Vec2::ZERO,
             wrap: wrap_mode,
+            filter: Filter::Trilinear,
         });
         (store, slot)
     }

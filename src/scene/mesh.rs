@@ -252,6 +252,7 @@ fn bind_mtl_maps(
             scale: Vec2::ONE,
             offset: Vec2::ZERO,
             wrap: Wrap::Repeat,
+            filter: Default::default(),
         });
     }
     Ok(())

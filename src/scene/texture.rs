@@ -15,7 +15,7 @@
 use std::cell::{Cell, RefCell};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use glam::Vec2;
 use serde::Deserialize;
@@ -43,6 +43,52 @@ pub struct TextureImage {
     pub cuts_out: bool,
     /// Whether some texel has alpha below 255 (an alpha map then reads alpha, else red).
     pub has_alpha: bool,
+    /// The mip pyramid, built the first time a scene with trilinear bindings is flattened
+    /// (once per encoding; see `flat::texture`).
+    pub mips: MipCache,
+}
+
+impl TextureImage {
+    /// An image of `width · height` texels (row 0 at the top), with its alpha flags.
+    pub fn new(path: PathBuf, width: u32, height: u32, texels: Vec<[u8; 4]>) -> TextureImage {
+        let cuts_out = texels.iter().any(|t| t[3] < 128);
+        let has_alpha = texels.iter().any(|t| t[3] < 255);
+        TextureImage {
+            path,
+            width,
+            height,
+            texels,
+            cuts_out,
+            has_alpha,
+            mips: MipCache::default(),
+        }
+    }
+}
+
+/// The coarser levels of one image's mip pyramid, as linear coefficients.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MipLevel {
+    /// Width in texels (at least 1).
+    pub width: u32,
+    /// Height in texels (at least 1).
+    pub height: u32,
+    /// Row-major texels: RGBA coefficients in [0, 1] times 65535, rounded.
+    pub texels: Vec<[u16; 4]>,
+}
+
+/// An image's mip levels 1, 2, … (level 0 is the image itself), per scene encoding: built once
+/// each, shared by every flat scene (and every frame) that uses the image.
+#[derive(Debug, Clone, Default)]
+pub struct MipCache {
+    /// Indexed by encoding: `Direct`, `Srgb`.
+    pub by_encoding: [OnceLock<Arc<Vec<MipLevel>>>; 2],
+}
+
+impl PartialEq for MipCache {
+    /// A cache: always derived from the texels, so it never tells two images apart.
+    fn eq(&self, _: &MipCache) -> bool {
+        true
+    }
 }
 
 /// How texture coordinates outside [0, 1] are brought back in.
@@ -57,6 +103,18 @@ pub enum Wrap {
     Mirror,
 }
 
+/// How a texture is filtered.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+pub enum Filter {
+    /// Bilinear between the four nearest texels where the texture is magnified; where it is
+    /// minified (a pixel's footprint covers more than a texel), trilinear in the mip pyramid,
+    /// at the level of detail of the ray's footprint. Default.
+    #[default]
+    Trilinear,
+    /// Always bilinear in the full-resolution image (aliases where minified).
+    Bilinear,
+}
+
 /// A material's use of one image: `uv' = uv · scale + offset`, then `wrap`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TextureBinding {
@@ -68,6 +126,8 @@ pub struct TextureBinding {
     pub offset: Vec2,
     /// See [`Wrap`].
     pub wrap: Wrap,
+    /// See [`Filter`].
+    pub filter: Filter,
 }
 
 /// Which binding a material coefficient reads, if any: an index into
@@ -173,16 +233,7 @@ pub fn decode_image(path: &Path, bytes: &[u8]) -> std::result::Result<TextureIma
         return Err("the texture has no texels".into());
     }
     let texels: Vec<[u8; 4]> = rgba.pixels().map(|p| p.0).collect();
-    let cuts_out = texels.iter().any(|t| t[3] < 128);
-    let has_alpha = texels.iter().any(|t| t[3] < 255);
-    Ok(TextureImage {
-        path: path.to_path_buf(),
-        width,
-        height,
-        texels,
-        cuts_out,
-        has_alpha,
-    })
+    Ok(TextureImage::new(path.to_path_buf(), width, height, texels))
 }
 
 /// A map as written in a scene file, before its file is read.
@@ -196,6 +247,8 @@ pub struct TextureRequest {
     pub offset: Vec2,
     /// Wrap mode. Default `Repeat`.
     pub wrap: Wrap,
+    /// Filter. Default `Trilinear`.
+    pub filter: Filter,
     /// Which of the scene's source files names it (0: the scene file; see `compose`).
     pub source: usize,
 }
@@ -242,6 +295,8 @@ struct TextureFields {
     offset: Vec2,
     #[serde(default)]
     wrap: Wrap,
+    #[serde(default)]
+    filter: Filter,
 }
 
 impl TextureFields {
@@ -252,6 +307,7 @@ impl TextureFields {
             scale: self.scale,
             offset: self.offset,
             wrap: self.wrap,
+            filter: self.filter,
             source: 0,
         })
     }
@@ -291,7 +347,7 @@ impl<'de> Deserialize<'de> for TextureSlot {
             type Value = TextureSlot;
             fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
                 f.write_str(
-                    "a texture file name in quotes, or `Texture(file: \"name.png\", scale: (1, 1), offset: (0, 0), wrap: Repeat)`",
+                    "a texture file name in quotes, or `Texture(file: \"name.png\", scale: (1, 1), offset: (0, 0), wrap: Repeat, filter: Trilinear)`",
                 )
             }
             fn visit_str<E: serde::de::Error>(
@@ -303,6 +359,7 @@ impl<'de> Deserialize<'de> for TextureSlot {
                     scale: Vec2::ONE,
                     offset: Vec2::ZERO,
                     wrap: Wrap::Repeat,
+                    filter: Filter::Trilinear,
                     source: 0,
                 }))
             }
@@ -398,6 +455,7 @@ pub fn resolve_requests(
             scale: request.scale,
             offset: request.offset,
             wrap: request.wrap,
+            filter: request.filter,
         });
     }
     Ok(())

@@ -200,12 +200,30 @@ pub fn surface_at(scene: &FlatScene, ray: &Ray, hit: &SceneHit) -> Surface {
         },
         geometric_normal,
         entering,
-        material: textured(scene, object, hit, local, material_index),
+        material: textured(
+            scene,
+            object,
+            hit,
+            local,
+            material_index,
+            ray,
+            geometric_normal.dot(to_viewer),
+        ),
         error,
     }
 }
 
-/// The hit's material, with its texture maps (if any) looked up at the hit.
+/// The hit's material, with its texture maps (if any) looked up at the hit, filtered for the
+/// footprint of the ray there (see `flat::texture`): a ray cone with the pixel spread angle per
+/// sample, as wide as that angle times the distance from the eye to the ray's origin plus along
+/// the ray (so it keeps widening after a mirror or through glass), spread over the surface by
+/// `cos`, the cosine between the surface normal and the ray. Its width is the square root of
+/// its area there (the mean of the footprint ellipse's axes); for a camera ray the solid angle
+/// of its pixel is `γ² (d·forward)³`, so a wall facing the camera gets exactly one pixel's width.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the pieces of the hit that surface_at has already computed"
+)]
 #[inline]
 fn textured(
     scene: &FlatScene,
@@ -213,13 +231,28 @@ fn textured(
     hit: &SceneHit,
     local: Vec3,
     material_index: u32,
+    ray: &Ray,
+    cos: f32,
 ) -> Material {
     let material = &scene.materials[material_index as usize];
     if scene.textures.is_empty() {
         return *material;
     }
     let uv = crate::flat::texture::surface_uv(scene, object, hit.prim, hit.u, hit.v, local);
-    scene.textures.apply(material, uv)
+    let camera = &scene.camera;
+    let spread = (2.0 * camera.tan_half_fov / f64::from(camera.height)) as f32
+        / (scene.settings.samples.max(1) as f32).sqrt();
+    let eye = camera.origin();
+    let length = ray.dir.length();
+    let (travelled, off_axis) = if ray.origin == eye {
+        let along = ray.dir.dot(camera.forward.as_vec3()) / length;
+        (hit.t * length, along * along * along)
+    } else {
+        ((ray.origin - eye).length() + hit.t * length, 1.0)
+    };
+    let width = spread * travelled * (off_axis / cos.abs().max(1e-8)).sqrt();
+    let footprint = crate::flat::texture::footprint(scene, object, hit.prim, local, width);
+    scene.textures.apply_footprint(material, uv, footprint)
 }
 
 /// A point moved off the surface by its error bound, to the side of `direction`.
