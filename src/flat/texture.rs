@@ -608,6 +608,187 @@ mod tests {
         );
     }
 
+    /// `store_2x2` for any size, with `filter`.
+    fn store_image(
+        width: u32,
+        height: u32,
+        texels: Vec<[u8; 4]>,
+        filter: Filter,
+    ) -> (TextureStore, TextureSlot) {
+        let mut store = TextureStore::default();
+        store.images.push(Arc::new(TextureImage::new(
+            "t.png".into(),
+            width,
+            height,
+            texels,
+        )));
+        let slot = store.bind(TextureBinding {
+            image: 0,
+            scale: Vec2::ONE,
+            offset: Vec2::ZERO,
+            wrap: Wrap::Repeat,
+            filter,
+        });
+        (store, slot)
+    }
+
+    /// A footprint `texels` texels of a `size`-texel-wide image wide.
+    fn texels_wide(texels: f32, size: u32) -> Footprint {
+        Footprint {
+            log2_uv_width: (texels / size as f32).log2(),
+        }
+    }
+
+    #[test]
+    fn a_2x2_level_is_the_exact_mean_of_its_texels() {
+        // Channel sums divisible by 4, so each mean · 65535 (= mean of t · 257) is an integer.
+        let texels = vec![
+            [0, 10, 255, 255],
+            [255, 20, 255, 0],
+            [1, 30, 255, 255],
+            [0, 40, 3, 10],
+        ];
+        let (store, _) = store_image(2, 2, texels.clone(), Filter::Trilinear);
+        let direct = FlatTextures::new(&store, Encoding::Direct);
+        let levels = build_mips(&store.images[0], &direct.decode);
+        assert_eq!(levels.len(), 1);
+        assert_eq!((levels[0].width, levels[0].height), (1, 1));
+        let mean = |c: usize| texels.iter().map(|t| u32::from(t[c]) * 257).sum::<u32>() / 4;
+        assert_eq!(
+            levels[0].texels,
+            vec![[mean(0), mean(1), mean(2), mean(3)].map(|m| m as u16)]
+        );
+        assert_eq!(levels[0].texels, vec![[16448, 6425, 49344, 33410]]);
+    }
+
+    #[test]
+    fn srgb_levels_average_decoded_values() {
+        let texels = vec![
+            [0, 0, 0, 255],
+            [255, 255, 255, 255],
+            [0, 0, 0, 255],
+            [255; 4],
+        ];
+        let (store, _) = store_image(2, 2, texels, Filter::Trilinear);
+        let srgb = FlatTextures::new(&store, Encoding::Srgb);
+        let levels = build_mips(&store.images[0], &srgb.decode);
+        // Half black, half white: linear 0.5 (not the sRGB code 128 decoded, 0.216).
+        assert_eq!(levels[0].texels, vec![[32768, 32768, 32768, 65535]]);
+    }
+
+    #[test]
+    fn odd_sizes_keep_the_mean() {
+        // 3 × 1 → 1 × 1: each texel weighs a third.
+        let texels = vec![[0, 0, 0, 255], [255, 0, 0, 255], [0, 255, 0, 255]];
+        let (store, _) = store_image(3, 1, texels, Filter::Trilinear);
+        let t = FlatTextures::new(&store, Encoding::Direct);
+        let levels = build_mips(&store.images[0], &t.decode);
+        assert_eq!(levels.len(), 1);
+        assert_eq!(levels[0].texels, vec![[21845, 21845, 0, 65535]]);
+        // 5 × 4 → 2 × 2 → 1 × 1, a ramp in red: the last level is the image's mean.
+        let texels: Vec<[u8; 4]> = (0..20).map(|i| [i * 12, 0, 0, 255]).collect();
+        let mean = texels.iter().map(|t| f64::from(t[0]) / 255.0).sum::<f64>() / 20.0;
+        let (store, _) = store_image(5, 4, texels, Filter::Trilinear);
+        let levels = build_mips(&store.images[0], &t.decode);
+        let sizes: Vec<_> = levels.iter().map(|l| (l.width, l.height)).collect();
+        assert_eq!(sizes, [(2, 2), (1, 1)]);
+        let last = f64::from(levels[1].texels[0][0]) / 65535.0;
+        assert!((last - mean).abs() < 1.5 / 65535.0, "{last} vs {mean}");
+    }
+
+    #[test]
+    fn a_constant_texture_reads_the_same_at_every_level() {
+        let (store, slot) = store_image(16, 8, vec![[77, 128, 250, 255]; 128], Filter::Trilinear);
+        let t = FlatTextures::new(&store, Encoding::Direct);
+        let point = Vec4::new(77.0, 128.0, 250.0, 255.0) / 255.0;
+        let image = t.sample(slot, Vec2::new(0.3, 0.6)).unwrap();
+        assert!((image - point).abs().max_element() <= 1e-7, "{image}");
+        // Every level holds the texel's own 16-bit value (t · 257 / 65535 = t / 255); reads
+        // differ from it only by the rounding of `lerp`'s `a·(1 − s) + a·s`.
+        let mips = t.mips[0].clone().unwrap();
+        assert_eq!(mips.len(), 4);
+        for level in mips.iter() {
+            assert!(
+                level
+                    .texels
+                    .iter()
+                    .all(|&c| c == [77 * 257, 128 * 257, 250 * 257, 65535])
+            );
+        }
+        for lod in [0.5f32, 1.0, 1.7, 2.0, 3.0, 3.5, 4.0, 9.0] {
+            let footprint = texels_wide(lod.exp2(), 16);
+            let k = t
+                .sample_footprint(slot, Vec2::new(0.3, 0.6), footprint)
+                .unwrap();
+            assert!(
+                (k - point).abs().max_element() <= 1e-7,
+                "lod {lod}: {k} vs {point}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_level_of_detail_is_log2_of_the_texels_a_footprint_spans() {
+        // A 1-texel checker in red, a scramble in green: level 0, 1 and 2 all differ.
+        let texels: Vec<[u8; 4]> = (0..64u32)
+            .map(|i| {
+                let (x, y) = (i % 8, i / 8);
+                [
+                    if (x + y) % 2 == 0 { 0 } else { 255 },
+                    ((x * 5 + y * 3) % 8 * 36) as u8,
+                    0,
+                    255,
+                ]
+            })
+            .collect();
+        let (store, slot) = store_image(8, 8, texels, Filter::Trilinear);
+        let t = FlatTextures::new(&store, Encoding::Direct);
+        let mips = t.mips[0].clone().unwrap();
+        let binding = store.bindings[0];
+        let level = |k: usize, uv: Vec2| {
+            let l = &mips[k - 1];
+            bilinear_in(l.width, l.height, &binding, uv, |i| {
+                Vec4::from_array(l.texels[i].map(f32::from)) / 65535.0
+            })
+        };
+        let uv = Vec2::new(0.3, 0.55);
+        let at = |texels: f32| {
+            t.sample_footprint(slot, uv, texels_wide(texels, 8))
+                .unwrap()
+        };
+        // One texel or less: the image itself.
+        assert_eq!(at(1.0), t.sample(slot, uv).unwrap());
+        assert_eq!(at(0.25), t.sample(slot, uv).unwrap());
+        assert_eq!(
+            t.sample_footprint(slot, uv, Footprint::POINT),
+            t.sample(slot, uv)
+        );
+        // Exactly 2 texels: level 1; 4: level 2; 3: between them, by log2(3) − 1.
+        assert_eq!(at(2.0), level(1, uv));
+        assert_eq!(at(4.0), level(2, uv));
+        let blend = 3f32.log2() - 1.0;
+        assert!(
+            (at(3.0) - level(1, uv).lerp(level(2, uv), blend))
+                .abs()
+                .max_element()
+                < 1e-6
+        );
+        assert_ne!(at(2.0), at(1.0));
+        assert_ne!(at(4.0), at(2.0));
+        // Level 1 of a 1-texel checker: red is its mean everywhere.
+        assert!((at(2.0).x - 0.5).abs() < 1e-4);
+        // Beyond the last level: the 1 × 1 mean.
+        assert_eq!(at(64.0), level(3, uv));
+        // `Bilinear` never reads the levels.
+        let (store, slot) = store_image(8, 8, store.images[0].texels.clone(), Filter::Bilinear);
+        let b = FlatTextures::new(&store, Encoding::Direct);
+        assert_eq!(
+            b.sample_footprint(slot, uv, texels_wide(4.0, 8)),
+            b.sample(slot, uv)
+        );
+        assert_eq!(b.mip_bytes(), 0);
+    }
+
     #[test]
     fn srgb_scenes_decode_texels() {
         let (store, slot) = store_2x2([[188, 188, 188, 255]; 4], Wrap::Repeat);
