@@ -173,7 +173,7 @@ impl FlatTextures {
         let lod = footprint.log2_uv_width + 0.5 * texels_per_uv.abs().log2();
         // Magnification, a footprint within rounding of one texel (and NaN): the exact
         // bilinear lookup.
-        if !(lod > MAGNIFIED_LOD) {
+        if lod.is_nan() || lod <= MAGNIFIED_LOD {
             return Some(level0());
         }
         let lod = lod.min(mips.len() as f32);
