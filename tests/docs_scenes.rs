@@ -24,6 +24,7 @@ const PICTURES: &[(&str, &str, &[&str])] = &[
     ("textures.ron", "textures.png", &[]),
     ("uv-mappings.ron", "uv-mappings.png", &[]),
     ("wrap-modes.ron", "wrap-modes.png", &[]),
+    ("mip-maps.ron", "mip-maps.png", &[]),
     ("cutouts.ron", "cutouts.png", &[]),
     ("spot-edge.ron", "spot-edge.png", &[]),
     ("includes.ron", "includes.png", &[]),
@@ -193,6 +194,15 @@ fn write_textures(dir: &Path) {
             lerp(30.0, 40.0, t),
             255,
         ]
+    });
+    // A black and white checker of 8 × 8-texel squares, for the mip-mapping picture.
+    save("checker.png", 64, &|x, y| {
+        let c = if ((x / 8) + (y / 8)) % 2 == 0 {
+            20
+        } else {
+            235
+        };
+        [c, c, c, 255]
     });
     // A fence mask without alpha (its red channel cuts out): a diagonal lattice.
     save("fence-mask.png", 64, &|x, y| {
