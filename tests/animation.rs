@@ -938,25 +938,6 @@ const MOVING: &str = r#"(
     ],
 )"#;
 
-/// Every buffer of a film, as bits (so that NaN and -0 compare by their bytes too).
-fn film_bits(film: &feny::film::Film) -> Vec<u32> {
-    let vectors = [
-        &film.terms,
-        &film.reflected,
-        &film.refracted,
-        &film.normal,
-        &film.albedo,
-    ];
-    let mut bits: Vec<u32> = vectors
-        .iter()
-        .flat_map(|buffer| buffer.iter().flat_map(|v| v.to_array().map(f32::to_bits)))
-        .collect();
-    bits.extend(film.depth.iter().map(|d| d.to_bits()));
-    bits.extend(&film.object);
-    bits.extend(film.rgb8.iter().map(|&b| u32::from(b)));
-    bits
-}
-
 #[test]
 fn incremental_extraction_renders_the_same_bytes_as_a_full_rebuild() {
     use feny::film::{Film, FilmSpec};
@@ -1006,7 +987,7 @@ fn incremental_extraction_renders_the_same_bytes_as_a_full_rebuild() {
         );
         let (a, b) = (render(fast), render(&full));
         assert!(
-            film_bits(&a) == film_bits(&b),
+            common::film_bits(&a) == common::film_bits(&b),
             "frame {frame}: a refit TLAS rendered other bytes than a rebuilt one"
         );
         assert_ne!(

@@ -63,26 +63,6 @@ fn gallery_like() -> FlatScene {
     common::flat_from_str(&source)
 }
 
-/// Every buffer of a film as bits, so that the comparison is of bytes (a NaN equals itself,
-/// `-0.0` differs from `0.0`), not of float values.
-fn film_bits(film: &Film) -> Vec<u32> {
-    let vectors = [
-        &film.terms,
-        &film.reflected,
-        &film.refracted,
-        &film.normal,
-        &film.albedo,
-    ];
-    let mut bits: Vec<u32> = vectors
-        .iter()
-        .flat_map(|buffer| buffer.iter().flat_map(|v| v.to_array().map(f32::to_bits)))
-        .collect();
-    bits.extend(film.depth.iter().map(|d| d.to_bits()));
-    bits.extend(&film.object);
-    bits.extend(film.rgb8.iter().map(|&b| u32::from(b)));
-    bits
-}
-
 /// A hit as bits (distance, object, triangle, barycentrics), `None` for a miss.
 fn hit_bits(hit: Option<SceneHit>) -> Option<(u32, u32, u32, u32, u32)> {
     hit.map(|h| {
@@ -304,7 +284,7 @@ fn traced_many_instance_images_are_bit_identical_with_and_without_packets() {
         let mut film = Film::with_spec(0, 0, Vec::new(), &spec);
         let stats = Renderer::new(RenderOptions { threads, packets })
             .render_into(&scene, &spec, &mut film, None);
-        (film_bits(&film), stats.rays)
+        (common::film_bits(&film), stats.rays)
     };
     let (reference, rays) = render(1, false);
     assert!(rays.shadow > 0 && rays.secondary > 0, "{rays:?}");
@@ -426,11 +406,11 @@ fn traced_images_are_identical_with_and_without_packets_at_any_thread_count() {
     };
     let (reference, rays) = render(1, false);
     assert!(rays.shadow > 0 && rays.secondary > 0, "{rays:?}");
-    assert!(!film_bits(&reference).is_empty());
+    assert!(!common::film_bits(&reference).is_empty());
     for (threads, packets) in [(1, true), (2, true), (3, false)] {
         let (film, counts) = render(threads, packets);
         assert!(
-            film_bits(&film) == film_bits(&reference),
+            common::film_bits(&film) == common::film_bits(&reference),
             "{threads} threads, packets {packets}: the buffers differ"
         );
         assert_eq!(

@@ -131,3 +131,24 @@ pub fn scene_files() -> Vec<PathBuf> {
     files.sort();
     files
 }
+
+/// Every buffer of a film as bits, so that a comparison is of bytes (a NaN equals itself,
+/// `-0.0` differs from `0.0`), not of float values.
+pub fn film_bits(film: &feny::film::Film) -> Vec<u32> {
+    let vectors = [
+        &film.terms,
+        &film.reflected,
+        &film.refracted,
+        &film.normal,
+        &film.albedo,
+        &film.linear,
+    ];
+    let mut bits: Vec<u32> = vectors
+        .iter()
+        .flat_map(|buffer| buffer.iter().flat_map(|v| v.to_array().map(f32::to_bits)))
+        .collect();
+    bits.extend(film.depth.iter().map(|d| d.to_bits()));
+    bits.extend(&film.object);
+    bits.extend(film.rgb8.iter().map(|&b| u32::from(b)));
+    bits
+}
