@@ -1,6 +1,6 @@
 //! Camera rays in 8-wide packets against one ray at a time, on scenes with few and many objects.
 //!
-//! Command (the README's table): `cargo bench --bench packets -- 5 2`
+//! Command (the README's table): `cargo bench --bench packets -- 3 2`
 //! `cargo bench --bench packets [-- ROUNDS THREADS [COUNTS [RATIO…]] [-- SCENE…]]` (default 5
 //! rounds, 1 thread; scenes: bunnies-1000 and the moving instances (1,000 and 600 mesh
 //! instances), the gallery, the showcase, the trace showcase, and Sponza; a scene whose files
@@ -19,6 +19,8 @@
 //! further number is a [`feny::trace::PACKET_FOOTPRINT`] ratio to try as one more camera
 //! contender ([`feny::trace::set_packet_footprint`]; 0: mesh BVHs one lane at a time, 1000:
 //! always as packets).
+
+mod common;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -113,16 +115,8 @@ fn median_best(times: &mut [Duration]) -> (f64, f64) {
 }
 
 fn main() {
-    // Parse `ROUNDS THREADS -- SCENE…` (cargo's own `--bench` flag is skipped).
-    let args: Vec<String> = std::env::args()
-        .skip(1)
-        .filter(|a| a != "--bench")
-        .collect();
-    let (numbers, scenes) = match args.iter().position(|a| a == "--") {
-        Some(i) => (&args[..i], &args[i + 1..]),
-        None => (&args[..], &[][..]),
-    };
-    let numbers: Vec<usize> = numbers.iter().filter_map(|a| a.parse().ok()).collect();
+    // `ROUNDS THREADS -- SCENE…`
+    let (numbers, scenes) = common::numbers_and_scenes::<usize>();
     let rounds = numbers.first().copied().unwrap_or(5).max(1);
     let threads = numbers.get(1).copied().unwrap_or(1).max(1);
     let with_counts = numbers.get(2).copied().unwrap_or(0) == 1;
@@ -151,7 +145,10 @@ fn main() {
         .build()
         .expect("a thread pool");
 
-    println!("<!-- cargo bench --bench packets -- {} -->", args.join(" "));
+    println!(
+        "<!-- cargo bench --bench packets -- {} -->",
+        common::bench_args().join(" ")
+    );
     println!("camera packets against single rays: {rounds} rounds, {threads} thread(s)");
     println!(
         "| scene | footprint ratio | camera rays: packets | single rays | ratio | whole render: packets | --no-packets | ratio |"

@@ -7,6 +7,8 @@
 //! are alternated round by round; each figure is the median (and the best) of the rounds'
 //! render times. Every contender's image is checked to be byte-identical to the first's.
 
+mod common;
+
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -15,16 +17,8 @@ use feny::flat::{self, FlatScene};
 use feny::render::{RenderOptions, Renderer};
 
 fn main() {
-    // Parse `ROUNDS THREADS LANES… -- SCENE…` (cargo's own `--bench` flag is skipped).
-    let args: Vec<String> = std::env::args()
-        .skip(1)
-        .filter(|a| a != "--bench")
-        .collect();
-    let (numbers, scenes) = match args.iter().position(|a| a == "--") {
-        Some(i) => (&args[..i], &args[i + 1..]),
-        None => (&args[..], &[][..]),
-    };
-    let numbers: Vec<u32> = numbers.iter().filter_map(|a| a.parse().ok()).collect();
+    // `ROUNDS THREADS LANES… -- SCENE…`
+    let (numbers, scenes) = common::numbers_and_scenes::<u32>();
     let rounds = numbers.first().copied().unwrap_or(7).max(1);
     let threads = numbers.get(1).copied().unwrap_or(1) as usize;
     let mut lanes: Vec<u32> = numbers.iter().skip(2).copied().collect();

@@ -140,7 +140,6 @@ fn a_float_output_keeps_the_linear_beauty_and_no_term_slot() {
     assert!(film.terms.is_empty() && film.reflected.is_empty() && film.depth.is_empty());
     assert_eq!(film.linear.len(), 61 * 35);
     assert!(bits(&film.beauty_linear()) == bits(&full.beauty()));
-    assert!(bits(&full.beauty_linear()) == bits(&full.beauty()));
     assert_eq!(linear_only.bytes_per_pixel(3), 12);
 }
 

@@ -4,7 +4,7 @@ use std::time::Instant;
 
 use super::build::{Params, PrimRef, build_wide, tree_stats};
 use super::isa::{Isa, Kernel, Sse2, kernel_accessors};
-use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of};
+use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of, refresh_culls};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::{Aabb, BvhStats, PACKET_LANES, Ray, RayPacket};
 
@@ -252,12 +252,7 @@ impl Bvh {
                 &mut cull,
                 |r, lanes, cull| {
                     leaf(r & !LEAF_BIT, rays, lanes as u8);
-                    let mut m = lanes;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        cull[l] = cull_of(rays.t_max[l]);
-                    }
+                    refresh_culls(cull, &rays.t_max, lanes);
                 },
             );
         }

@@ -31,6 +31,18 @@ pub(crate) fn cull_of(t: f32) -> f32 {
     t + t.abs() * CULL_MARGIN
 }
 
+/// Re-reads the culling distance of each lane in `lanes` from its ray's `t_max`, after a leaf
+/// callback may have shortened it (a hit in an object of the top level).
+#[inline(always)]
+pub(crate) fn refresh_culls(cull: &mut [f32], t_max: &[f32], lanes: u32) {
+    let mut m = lanes;
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        cull[l] = cull_of(t_max[l]);
+    }
+}
+
 /// Children per node.
 pub(crate) const WIDTH: usize = 8;
 /// `f32x4` groups per plane.

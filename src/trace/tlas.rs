@@ -10,7 +10,7 @@
 
 use crate::accel::isa::{Counting, Isa, Kernel, Sse2};
 use crate::accel::lanes::{Tally, single_lane, traverse_lanes};
-use crate::accel::node::{EMPTY, LEAF_BIT, cull_of};
+use crate::accel::node::{EMPTY, LEAF_BIT, cull_of, refresh_culls};
 use crate::accel::traverse::{PacketRays, octant_groups};
 use crate::accel::{Bvh, PACKET_LANES, RayPacket};
 
@@ -142,12 +142,7 @@ fn closest_packet_with<I: Isa, T: Tally, F: FnMut(u32, &mut RayPacket, u8)>(
             tally,
             &mut |r, lanes, cull| {
                 object(r & !LEAF_BIT, rays, lanes as u8);
-                let mut m = lanes;
-                while m != 0 {
-                    let l = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    cull[l] = cull_of(rays.t_max[l]);
-                }
+                refresh_culls(cull, &rays.t_max, lanes);
             },
         );
     }
