@@ -261,10 +261,7 @@ pub(crate) fn lane_mask(m: u32) -> f32x8 {
 fn hmin(v: f32x8) -> f32 {
     let a = v.to_array();
     let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_min(f32x4::from([a[4], a[5], a[6], a[7]]));
-    let m = m.to_array();
-    let x = if m[1] < m[0] { m[1] } else { m[0] };
-    let y = if m[3] < m[2] { m[3] } else { m[2] };
-    if y < x { y } else { x }
+    reduce4(m, |x, y| x.fast_min(y))
 }
 
 /// Horizontal maximum (no NaN in the input).
@@ -272,10 +269,30 @@ fn hmin(v: f32x8) -> f32 {
 fn hmax(v: f32x8) -> f32 {
     let a = v.to_array();
     let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_max(f32x4::from([a[4], a[5], a[6], a[7]]));
-    let m = m.to_array();
-    let x = if m[1] > m[0] { m[1] } else { m[0] };
-    let y = if m[3] > m[2] { m[3] } else { m[2] };
-    if y > x { y } else { x }
+    reduce4(m, |x, y| x.fast_max(y))
+}
+
+/// `op` over the 4 lanes of `m` in two shuffled steps (SSE shuffles in registers; the
+/// array round trip of the portable form cost ~15 instructions per reduction).
+#[inline(always)]
+fn reduce4(m: f32x4, op: impl Fn(f32x4, f32x4) -> f32x4) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{__m128, _mm_movehl_ps, _mm_shuffle_ps};
+        let v: __m128 = m.into();
+        // SAFETY: SSE is part of the x86_64 baseline.
+        let hi = f32x4::from(unsafe { _mm_movehl_ps(v, v) });
+        let m2: __m128 = op(m, hi).into();
+        let odd = f32x4::from(unsafe { _mm_shuffle_ps::<0b01>(m2, m2) });
+        op(f32x4::from(m2), odd).as_array()[0]
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let a = m.to_array();
+        let x = op(f32x4::splat(a[0]), f32x4::splat(a[1]));
+        let y = op(f32x4::splat(a[2]), f32x4::splat(a[3]));
+        op(x, y).as_array()[0]
+    }
 }
 
 /// The lanes of a packet grouped by direction octant: yields `(lanes, octant)` with
@@ -345,10 +362,17 @@ impl PacketRays {
         };
         let mut ok = lanes.count_ones() > SWITCH_LANES;
         // inactive lanes take the values of the first active one, so that the
-        // reductions below run over full vectors
+        // reductions below run over full vectors (nothing to fill in a full packet)
         let f = lanes.trailing_zeros() as usize;
+        let full = lanes == (1 << PACKET_LANES) - 1;
         let act = lane_mask(lanes);
-        let fill = |v: f32x8| act.select(v, f32x8::splat(v.as_array()[f]));
+        let fill = |v: f32x8| {
+            if full {
+                v
+            } else {
+                act.select(v, f32x8::splat(v.as_array()[f]))
+            }
+        };
         let d = dir.map(fill);
         // coherence: cos^2 of the angle to the first lane, without square roots
         let d0 = d.map(|v| f32x8::splat(v.as_array()[f]));
@@ -360,10 +384,19 @@ impl PacketRays {
         let o = r8.o.map(fill);
         let i = inv.map(fill);
         let mut good = coherent;
+        // one origin for all lanes (camera packets): its bounds are the origin itself
+        let mut same_origin = f32x8::splat(f32::from_bits(u32::MAX));
         for a in 0..3 {
             good = good & o[a].is_finite() & i[a].is_finite() & !i[a].simd_eq(f32x8::ZERO);
+            same_origin = same_origin & o[a].simd_eq(f32x8::splat(o[a].as_array()[f]));
         }
-        let tmin = hmin(fill(r8.tmin));
+        let same_origin = same_origin.to_bitmask() == 0xff;
+        let tm = fill(r8.tmin);
+        let tmin = if tm.simd_eq(f32x8::splat(tm.as_array()[f])).to_bitmask() == 0xff {
+            tm.as_array()[f]
+        } else {
+            hmin(tm)
+        };
         ok &= good.to_bitmask() == 0xff && !tmin.is_nan();
         let frustum = ok.then(|| {
             let mut o_near = [f32x4::ZERO; 3];
@@ -371,7 +404,12 @@ impl PacketRays {
             let mut imin = [f32x4::ZERO; 3];
             let mut imax = [f32x4::ZERO; 3];
             for a in 0..3 {
-                let (omin, omax) = (hmin(o[a]), hmax(o[a]));
+                let (omin, omax) = if same_origin {
+                    let v = o[a].as_array()[f];
+                    (v, v)
+                } else {
+                    (hmin(o[a]), hmax(o[a]))
+                };
                 let neg = oct & (1 << a) != 0;
                 o_near[a] = f32x4::splat(if neg { omin } else { omax });
                 o_far[a] = f32x4::splat(if neg { omax } else { omin });
@@ -446,6 +484,17 @@ fn lane_traverse<I: Isa, const ORDERED: bool, L: FnMut(u32, u32, &mut [f32; PACK
     );
 }
 
+/// The bits of `x` as an integer that orders like `x` (for non-NaN `x`).
+#[inline(always)]
+fn ordered_bits(x: f32) -> u32 {
+    let b = x.to_bits();
+    if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
 /// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
 /// distance; a lane is finished when it becomes `-inf`. `leaf(ref, lanes, cull)`
 /// tests a leaf for the given lanes and lowers their `cull`. With `LANE_TEST` the
@@ -514,13 +563,10 @@ pub(crate) fn traverse_packet_with<
         loop {
             if cur & LEAF_BIT != 0 {
                 leaf(cur, cur_lanes & alive, cull);
-                let mut m = cur_lanes & alive;
-                while m != 0 {
-                    let l = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    if cull[l] == f32::NEG_INFINITY {
-                        alive &= !(1 << l);
-                    }
+                let finished = f32x8::from(*cull).simd_eq(f32x8::splat(f32::NEG_INFINITY));
+                alive &= !finished.to_bitmask();
+                if alive == 0 {
+                    return;
                 }
                 (cull8, cmax) = masked(cull, alive);
                 if alive.count_ones() <= SWITCH_LANES {
@@ -545,22 +591,28 @@ pub(crate) fn traverse_packet_with<
             if fm == 0 {
                 break;
             }
-            let mut c = [(0f32, 0f32, 0u32, 0u32); WIDTH];
+            // children sorted by a key whose low 3 bits are the child's slot: one integer
+            // compare and move per step (the order only steers the traversal, the results do
+            // not depend on it)
+            let mut c = [0u32; WIDTH];
+            let mut lms = [0u32; WIDTH];
             let mut k = 0;
             let mut m = fm;
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
                 let child = node.child[i];
-                let lm = if LANE_TEST && child & LEAF_BIT != 0 {
-                    let lm = I::lanes_hit(&pr.r8, node, i, cull8) & alive;
-                    if lm == 0 {
-                        continue;
-                    }
-                    lm
-                } else {
-                    alive
-                };
+                if LANE_TEST {
+                    lms[i] = if child & LEAF_BIT != 0 {
+                        let lm = I::lanes_hit(&pr.r8, node, i, cull8) & alive;
+                        if lm == 0 {
+                            continue;
+                        }
+                        lm
+                    } else {
+                        alive
+                    };
+                }
                 // sort key: the entry distance; with LEAVES_FIRST the leaves, then the longest
                 // stretch inside
                 let key = if !LEAVES_FIRST {
@@ -570,9 +622,9 @@ pub(crate) fn traverse_packet_with<
                 } else {
                     tn[i] - tf[i]
                 };
-                let e = (key, tn[i], child, lm);
+                let e = (ordered_bits(key) & !7) | i as u32;
                 let mut j = k;
-                while j > 0 && c[j - 1].0 > e.0 {
+                while j > 0 && c[j - 1] > e {
                     c[j] = c[j - 1];
                     j -= 1;
                 }
@@ -582,11 +634,14 @@ pub(crate) fn traverse_packet_with<
             if k == 0 {
                 break;
             }
-            for e in c[1..k].iter().rev() {
-                stack.push((e.2, e.1, e.3));
+            let lanes_of = |i: usize| if LANE_TEST { lms[i] } else { alive };
+            for &e in c[1..k].iter().rev() {
+                let i = (e & 7) as usize;
+                stack.push((node.child[i], tn[i], lanes_of(i)));
             }
-            cur = c[0].2;
-            cur_lanes = c[0].3;
+            let i = (c[0] & 7) as usize;
+            cur = node.child[i];
+            cur_lanes = lanes_of(i);
         }
         // pop
         loop {

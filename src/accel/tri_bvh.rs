@@ -198,7 +198,8 @@ fn leaf_blocks(r: u32) -> (usize, usize) {
     (first, n)
 }
 
-/// Keeps the smaller `(t, prim)` (smaller index on equal `t`) if `filter` accepts it.
+/// Keeps the smaller `(t, prim)` (smaller index on equal `t`) if `filter` accepts it
+/// (returns whether it did).
 /// The filter sees only candidates that would win, so the result is the closest
 /// accepted hit whatever the order candidates come in.
 #[inline(always)]
@@ -210,7 +211,7 @@ fn accept<F: HitFilter>(
     w: f32,
     det: f32,
     filter: &F,
-) {
+) -> bool {
     let better = if best.prim == u32::MAX {
         t < best.t
     } else {
@@ -220,8 +221,10 @@ fn accept<F: HitFilter>(
         let (u, v) = (v / det, w / det);
         if filter.accepts(prim, u, v) {
             *best = Closest { t, prim, u, v };
+            return true;
         }
     }
+    false
 }
 
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
@@ -240,6 +243,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             let rel = w8.relative(b);
             let best_t = f32x8::from(std::array::from_fn::<f32, PACKET_LANES, _>(|l| best[l].t));
             let tmin = f32x8::from(rays.t_min);
+            let mut changed = 0u32;
             for j in 0..4 {
                 let prim = b.prim[j];
                 if prim == u32::MAX {
@@ -257,13 +261,15 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                 while m != 0 {
                     let l = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    accept(&mut best[l], ta[l], prim, va[l], wa[l], da[l], filter);
+                    if accept(&mut best[l], ta[l], prim, va[l], wa[l], da[l], filter) {
+                        changed |= 1 << l;
+                    }
                 }
             }
-            let mut m = lanes;
-            while m != 0 {
-                let l = m.trailing_zeros() as usize;
-                m &= m - 1;
+            // the other lanes keep `cull[l] == cull_of(best[l].t)`
+            while changed != 0 {
+                let l = changed.trailing_zeros() as usize;
+                changed &= changed - 1;
                 cull[l] = cull_of(best[l].t);
             }
         }

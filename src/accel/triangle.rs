@@ -81,6 +81,20 @@ pub(crate) fn uvw_f64(ax: f32, ay: f32, bx: f32, by: f32, cx: f32, cy: f32) -> (
     )
 }
 
+/// [`uvw_f64`] for the lanes of `m`: `xy = [ax, ay, bx, by, cx, cy]`, `uvw` overwritten.
+/// Out of line (rarely taken), so that the 8-lane kernels around it stay small enough to
+/// be inlined into the packet loops.
+#[inline(never)]
+#[cold]
+fn uvw_f64_lanes<A: IndexMut<usize, Output = f32>>(mut m: u32, xy: &[A; 6], uvw: &mut [A; 3]) {
+    while m != 0 {
+        let l = m.trailing_zeros() as usize;
+        m &= m - 1;
+        let [ax, ay, bx, by, cx, cy] = xy;
+        (uvw[0][l], uvw[1][l], uvw[2][l]) = uvw_f64(ax[l], ay[l], bx[l], by[l], cx[l], cy[l]);
+    }
+}
+
 /// SIMD lanes (or one scalar lane) that the watertight test runs on: `f32`, `wide::f32x4`,
 /// `wide::f32x8` and the AVX2 kernels' `__m256`. Every implementation does plain IEEE f32
 /// lane operations (no FMA), so all give the same bits per lane.
@@ -210,24 +224,10 @@ pub(crate) fn woop_lanes<L: Lanes>(rel: &[L; 9], sx: L, sy: L, sz: L) -> (u32, L
     let zero = L::zero();
     let any_zero = L::bits(u.eq(zero) | v.eq(zero) | w.eq(zero));
     if any_zero != 0 {
-        let (axa, aya, bxa, bya, cxa, cya) = (
-            ax.to_lanes(),
-            ay.to_lanes(),
-            bx.to_lanes(),
-            by.to_lanes(),
-            cx.to_lanes(),
-            cy.to_lanes(),
-        );
-        let (mut ua, mut va, mut wa) = (u.to_lanes(), v.to_lanes(), w.to_lanes());
-        let mut m = any_zero;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
-            (ua[l], va[l], wa[l]) = uvw_f64(axa[l], aya[l], bxa[l], bya[l], cxa[l], cya[l]);
-        }
-        u = L::from_lanes(ua);
-        v = L::from_lanes(va);
-        w = L::from_lanes(wa);
+        let xy = [ax, ay, bx, by, cx, cy].map(L::to_lanes);
+        let mut uvw = [u, v, w].map(L::to_lanes);
+        uvw_f64_lanes(any_zero, &xy, &mut uvw);
+        [u, v, w] = uvw.map(L::from_lanes);
     }
 
     // Inside when all three edge functions share a sign, and not parallel
