@@ -365,7 +365,7 @@ impl PacketRays {
         // reductions below run over full vectors (nothing to fill in a full packet)
         let f = lanes.trailing_zeros() as usize;
         let full = lanes == (1 << PACKET_LANES) - 1;
-        let act = lane_mask(lanes);
+        let act = if full { f32x8::ZERO } else { lane_mask(lanes) };
         let fill = |v: f32x8| {
             if full {
                 v
@@ -484,15 +484,12 @@ fn lane_traverse<I: Isa, const ORDERED: bool, L: FnMut(u32, u32, &mut [f32; PACK
     );
 }
 
-/// The bits of `x` as an integer that orders like `x` (for non-NaN `x`).
+/// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
+/// have all bits flipped, the others the sign bit (branch-free).
 #[inline(always)]
 fn ordered_bits(x: f32) -> u32 {
     let b = x.to_bits();
-    if b & 0x8000_0000 != 0 {
-        !b
-    } else {
-        b | 0x8000_0000
-    }
+    b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
 }
 
 /// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
@@ -549,12 +546,18 @@ pub(crate) fn traverse_packet_with<
         return;
     };
     let mut alive = lanes;
-    // culling distances of the live lanes (dead ones -inf) and their maximum
-    let masked = |cull: &[f32; PACKET_LANES], alive: u32| {
-        let c = lane_mask(alive).select(f32x8::from(*cull), f32x8::splat(f32::NEG_INFINITY));
+    // culling distances of the live lanes and their maximum: a finished lane of the group is
+    // -inf already, so only the lanes outside the group are masked
+    let group = (lanes != (1 << PACKET_LANES) - 1).then(|| lane_mask(lanes));
+    let masked = |cull: &[f32; PACKET_LANES]| {
+        let c = f32x8::from(*cull);
+        let c = match group {
+            Some(g) => g.select(c, f32x8::splat(f32::NEG_INFINITY)),
+            None => c,
+        };
         (c, hmax(c))
     };
-    let (mut cull8, mut cmax) = masked(cull, alive);
+    let (mut cull8, mut cmax) = masked(cull);
     let mut stack: Stack<(u32, f32, u32), STACK_SIZE> = Stack::new();
     let mut cur = root;
     let mut cur_lanes = lanes;
@@ -568,13 +571,22 @@ pub(crate) fn traverse_packet_with<
                 if alive == 0 {
                     return;
                 }
-                (cull8, cmax) = masked(cull, alive);
+                (cull8, cmax) = masked(cull);
                 if alive.count_ones() <= SWITCH_LANES {
-                    // finish the remaining lanes one by one from the pending entries
+                    // finish the remaining lanes one by one from the pending entries, each
+                    // lane only where the entry is not behind its own culling distance (the
+                    // frustum's entry distance bounds every lane's from below)
                     while let Some((r, t, lm)) = stack.pop() {
-                        let lm = lm & alive;
-                        if lm != 0 && t <= cmax {
+                        let reach = f32x8::from(*cull).simd_ge(f32x8::splat(t)).to_bitmask();
+                        let lm = lm & alive & reach;
+                        if lm != 0 {
                             single_lanes::<I, LEAVES_FIRST, L>(nodes, r, pr, lm, cull, &mut leaf);
+                            let finished =
+                                f32x8::from(*cull).simd_eq(f32x8::splat(f32::NEG_INFINITY));
+                            alive &= !finished.to_bitmask();
+                            if alive == 0 {
+                                return;
+                            }
                         }
                     }
                     return;
