@@ -388,7 +388,7 @@ impl PacketRays {
         let mut same_origin = f32x8::splat(f32::from_bits(u32::MAX));
         for a in 0..3 {
             good = good & o[a].is_finite() & i[a].is_finite() & !i[a].simd_eq(f32x8::ZERO);
-            same_origin = same_origin & o[a].simd_eq(f32x8::splat(o[a].as_array()[f]));
+            same_origin &= o[a].simd_eq(f32x8::splat(o[a].as_array()[f]));
         }
         let same_origin = same_origin.to_bitmask() == 0xff;
         let tm = fill(r8.tmin);
