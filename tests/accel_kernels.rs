@@ -264,7 +264,9 @@ fn kernel_names_round_trip_and_the_baseline_is_always_supported() {
     for k in Kernel::ALL {
         assert_eq!(Kernel::from_name(k.name()), Some(k));
     }
-    assert_eq!(Kernel::from_name("avx512"), None);
+    assert_eq!(Kernel::from_name("avx512"), Some(Kernel::Avx512));
+    assert_eq!(Kernel::from_name("AVX2"), None);
+    assert_eq!(Kernel::from_name("neon"), None);
     assert!(Kernel::Sse2.is_supported());
     assert_eq!(Kernel::supported()[0], Kernel::Sse2);
     assert!(Kernel::detected().is_supported());

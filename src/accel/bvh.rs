@@ -3,7 +3,7 @@
 use std::time::Instant;
 
 use super::build::{Params, PrimRef, build_wide, tree_stats};
-use super::isa::{Isa, Kernel, Sse2, kernel_accessors};
+use super::isa::{Isa, Kernel, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of, refresh_culls};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::{Aabb, BvhStats, PACKET_LANES, Ray, RayPacket};
@@ -139,22 +139,7 @@ impl Bvh {
     /// a hit and returns `true` if it hit. Boxes are culled against `ray.t_max`
     /// (nearest boxes first). Returns `true` if any leaf call returned `true`.
     pub fn intersect<F: FnMut(u32, &mut Ray) -> bool>(&self, ray: &mut Ray, leaf: F) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
-            return unsafe { self.intersect_avx2(ray, leaf) };
-        }
-        self.intersect_with::<Sse2, F>(ray, leaf)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_avx2<F: FnMut(u32, &mut Ray) -> bool>(
-        &self,
-        ray: &mut Ray,
-        leaf: F,
-    ) -> bool {
-        self.intersect_with::<super::isa::Avx2, F>(ray, leaf)
+        dispatch!(self.kernel, I => self.intersect_with::<I, F>(ray, leaf))
     }
 
     #[inline(always)]
@@ -178,18 +163,7 @@ impl Bvh {
 
     /// Any-hit traversal: stops at the first `leaf(item, ray)` returning `true`.
     pub fn occluded<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, leaf: F) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.occluded_avx2(ray, leaf) };
-        }
-        self.occluded_with::<Sse2, F>(ray, leaf)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_avx2<F: FnMut(u32, &Ray) -> bool>(&self, ray: &Ray, leaf: F) -> bool {
-        self.occluded_with::<super::isa::Avx2, F>(ray, leaf)
+        dispatch!(self.kernel, I => self.occluded_with::<I, F>(ray, leaf))
     }
 
     #[inline(always)]
@@ -213,22 +187,7 @@ impl Bvh {
         rays: &mut RayPacket,
         leaf: F,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect`.
-            return unsafe { self.intersect_packet_avx2(rays, leaf) };
-        }
-        self.intersect_packet_with::<Sse2, F>(rays, leaf)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_packet_avx2<F: FnMut(u32, &mut RayPacket, u8)>(
-        &self,
-        rays: &mut RayPacket,
-        leaf: F,
-    ) {
-        self.intersect_packet_with::<super::isa::Avx2, F>(rays, leaf)
+        dispatch!(self.kernel, I => self.intersect_packet_with::<I, F>(rays, leaf))
     }
 
     #[inline(always)]

@@ -3,17 +3,17 @@
 //! The traversal loops are written once, generic over an [`Isa`] that supplies the hot
 //! 8-wide operations (child box tests, frustum test, 8-lane triangle test). [`Sse2`] is the
 //! portable baseline (`wide`'s 4-lane code, two halves per 8 lanes); [`Avx2`] does the same
-//! operations with 256-bit AVX registers. Each public query has an
-//! `#[target_feature(enable = "avx2,fma")]` copy into which the generic loop is inlined, and
-//! the structure's [`Kernel`] (the CPU's best, detected once per process) picks the copy.
+//! operations with 256-bit AVX registers; [`Avx512`] runs the same loops compiled for
+//! AVX-512 (32 vector registers, compares into mask registers). The [`dispatch!`] macro runs a
+//! public query's generic body inside a `#[target_feature]` function of the structure's
+//! [`Kernel`] (the CPU's best, detected once per process), so the whole loop is compiled for
+//! that instruction set.
 //!
-//! Bit-identity: both kernels perform the same IEEE f32 operations in the same order and
-//! use no fused multiply-add (FMA is enabled for the code generator only; Rust never
-//! contracts `a * b + c` on its own), and SSE and AVX `min`/`max`/compare instructions agree
-//! lane by lane, NaN included. So every path gives the same hits, `t` and primitive ids.
-//!
-//! AVX-512: this crate has no AVX-512 path (the development machine has no AVX-512 to test
-//! one on); a third `Kernel` variant and `Isa` impl would slot in beside `Avx2`.
+//! Bit-identity: every kernel performs the same IEEE f32 operations in the same order and
+//! uses no fused multiply-add (FMA is enabled for the code generator only; Rust never
+//! contracts `a * b + c` on its own), and SSE, AVX and AVX-512 `min`/`max`/compare
+//! instructions agree lane by lane, NaN included. So every path gives the same hits, `t` and
+//! primitive ids.
 
 use std::cell::Cell;
 use std::sync::OnceLock;
@@ -30,17 +30,22 @@ pub enum Kernel {
     Sse2,
     /// AVX2 (+FMA enabled for code generation, fused operations not used): 8 lanes.
     Avx2,
+    /// AVX-512 F/VL/DQ/BW (+AVX2, FMA): the AVX2 operations in loops compiled for AVX-512.
+    Avx512,
 }
 
 impl Kernel {
     /// Every kernel, baseline first.
-    pub const ALL: [Kernel; 2] = [Kernel::Sse2, Kernel::Avx2];
+    pub const ALL: [Kernel; 3] = [Kernel::Sse2, Kernel::Avx2, Kernel::Avx512];
 
     /// The fastest kernel this CPU runs (detected on first use, then cached).
     pub fn detected() -> Kernel {
         static DETECTED: OnceLock<Kernel> = OnceLock::new();
         *DETECTED.get_or_init(|| {
-            if Kernel::Avx2.is_supported() {
+            // AVX-512 pays on Zen 4 (see `Avx512`)
+            if Kernel::Avx512.is_supported() {
+                Kernel::Avx512
+            } else if Kernel::Avx2.is_supported() {
                 Kernel::Avx2
             } else {
                 Kernel::Sse2
@@ -57,8 +62,16 @@ impl Kernel {
                 std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
             }
+            #[cfg(target_arch = "x86_64")]
+            Kernel::Avx512 => {
+                Kernel::Avx2.is_supported()
+                    && std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                    && std::arch::is_x86_feature_detected!("avx512dq")
+                    && std::arch::is_x86_feature_detected!("avx512bw")
+            }
             #[cfg(not(target_arch = "x86_64"))]
-            Kernel::Avx2 => false,
+            Kernel::Avx2 | Kernel::Avx512 => false,
         }
     }
 
@@ -70,11 +83,12 @@ impl Kernel {
             .collect()
     }
 
-    /// Lower-case name (`sse2`, `avx2`).
+    /// Lower-case name (`sse2`, `avx2`, `avx512`).
     pub fn name(self) -> &'static str {
         match self {
             Kernel::Sse2 => "sse2",
             Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
         }
     }
 
@@ -105,6 +119,63 @@ macro_rules! kernel_accessors {
     };
 }
 pub(crate) use kernel_accessors;
+
+/// Runs `f` compiled for AVX2 (it is inlined: `f` is an `#[inline(always)]` closure).
+///
+/// # Safety
+/// The CPU must support [`Kernel::Avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(crate) unsafe fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// Runs `f` compiled for AVX-512 (as [`run_avx2`]).
+///
+/// # Safety
+/// The CPU must support [`Kernel::Avx512`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+pub(crate) unsafe fn run_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// `dispatch!(kernel, I => body)`: evaluates `body` (generic over the [`Isa`] named `I`) with
+/// the kernels of `kernel`, compiled for its instruction set. `kernel` must be supported by
+/// this CPU (a structure's kernel only ever is, see `set_kernel`).
+macro_rules! dispatch {
+    ($kernel:expr, $I:ident => $body:expr) => {
+        match $kernel {
+            #[cfg(target_arch = "x86_64")]
+            $crate::accel::isa::Kernel::Avx512 => {
+                type $I = $crate::accel::isa::Avx512;
+                // SAFETY: the kernel is supported (see the macro's comment).
+                unsafe {
+                    $crate::accel::isa::run_avx512(
+                        #[inline(always)]
+                        || $body,
+                    )
+                }
+            }
+            #[cfg(target_arch = "x86_64")]
+            $crate::accel::isa::Kernel::Avx2 => {
+                type $I = $crate::accel::isa::Avx2;
+                // SAFETY: as above.
+                unsafe {
+                    $crate::accel::isa::run_avx2(
+                        #[inline(always)]
+                        || $body,
+                    )
+                }
+            }
+            _ => {
+                type $I = $crate::accel::isa::Sse2;
+                $body
+            }
+        }
+    };
+}
+pub(crate) use dispatch;
 
 /// The hot 8-wide operations of the traversal loops.
 pub(crate) trait Isa {
@@ -250,6 +321,57 @@ impl Isa for Avx2 {
     }
 }
 
+/// The AVX-512 kernels. Only ever instantiated inside `#[target_feature(enable =
+/// "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]` functions ([`run_avx512`]), which are only
+/// called when [`Kernel::Avx512`] is supported.
+///
+/// The box tests are the AVX2 ones. Measured on Zen 4 (2 threads, `feny bench` rays per
+/// CPU-second against `--kernel avx2`, alternated, machine under load): a 512-bit single-ray
+/// test (near and negated far slabs of all 8 children in one register, one `max` chain) made
+/// single rays 15-25 % slower than the AVX2 test in the same loop (the lane insert and extract
+/// lengthen the node-to-node dependency chain); a 512-bit frustum test measured the same as
+/// AVX2; ordering the children branch-free by rank (64-bit (key, slot) compares) was slower
+/// than the insertion sort of the 2-4 children hit. What pays is compiling the loops for
+/// AVX-512 (32 vector registers, mask compares): on the nine meshes of
+/// `benches/compare-embree.sh`, +3-21 % for single rays, +4-36 % for occlusion rays, -3 to +9 %
+/// (noise) for packets.
+#[cfg(target_arch = "x86_64")]
+pub(crate) struct Avx512;
+
+#[cfg(target_arch = "x86_64")]
+impl Isa for Avx512 {
+    #[inline(always)]
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        // SAFETY: see the type's comment (AVX-512, so AVX2, is present whenever this runs).
+        unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
+    }
+    #[inline(always)]
+    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+        // SAFETY: as above.
+        unsafe { avx2::node_hit_span::<OCT>(nr, n, cull) }
+    }
+    #[inline(always)]
+    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        // SAFETY: as above.
+        unsafe { avx2::frustum_hit(fr, n, cull) }
+    }
+    #[inline(always)]
+    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        // SAFETY: as above.
+        unsafe { avx2::frustum_hit_span(fr, n, cull) }
+    }
+    #[inline(always)]
+    fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        // SAFETY: as above.
+        unsafe { avx512::lanes_hit(r8, n, i, cull) }
+    }
+    #[inline(always)]
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        // SAFETY: as above.
+        unsafe { avx512::woop8(r, rel, j) }
+    }
+}
+
 /// AVX versions of the kernels of `node.rs` and `triangle.rs`, operation for operation
 /// (same order, same operands: `max(a, b)` here is `a.fast_max(b)` there).
 #[cfg(target_arch = "x86_64")]
@@ -264,7 +386,7 @@ mod avx2 {
 
     /// Loads 8 floats (any alignment).
     #[inline(always)]
-    unsafe fn ld(v: &[f32; 8]) -> __m256 {
+    pub(super) unsafe fn ld(v: &[f32; 8]) -> __m256 {
         unsafe { _mm256_loadu_ps(v.as_ptr()) }
     }
 
@@ -282,14 +404,14 @@ mod avx2 {
     }
 
     #[inline(always)]
-    unsafe fn store(v: __m256) -> [f32; 8] {
+    pub(super) unsafe fn store(v: __m256) -> [f32; 8] {
         let mut out = [0f32; 8];
         unsafe { _mm256_storeu_ps(out.as_mut_ptr(), v) };
         out
     }
 
     #[inline(always)]
-    unsafe fn to_f32x8(v: __m256) -> f32x8 {
+    pub(super) unsafe fn to_f32x8(v: __m256) -> f32x8 {
         f32x8::from(unsafe { store(v) })
     }
 
@@ -473,6 +595,131 @@ mod avx2 {
         unsafe {
             let rel = std::array::from_fn(|c| M256(_mm256_set1_ps(rel[c].as_array()[j])));
             let s = |v: &f32x8| M256(ld(v.as_array()));
+            let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
+            (
+                ok,
+                to_f32x8(t.0),
+                to_f32x8(v.0),
+                to_f32x8(w.0),
+                to_f32x8(det.0),
+            )
+        }
+    }
+}
+
+/// AVX-512 versions of the per-lane kernels of `node.rs` and `triangle.rs`: the AVX2
+/// operations, with compares into mask registers.
+#[cfg(target_arch = "x86_64")]
+mod avx512 {
+    use std::arch::x86_64::*;
+
+    use wide::{f32x4, f32x8};
+
+    use super::super::node::{Node, NodeRay8};
+    use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
+    use super::avx2::{ld, store, to_f32x8};
+
+    // `target_feature` (not `inline(always)`): inlined into the AVX-512 queries, and a
+    // single call where a closure of theirs (compiled without AVX-512) uses it
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[inline]
+    pub unsafe fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
+        unsafe {
+            let p = |k: usize| _mm256_set1_ps(n.plane(k, i));
+            let t = |k: usize, o: &f32x8, inv: &f32x8| {
+                _mm256_mul_ps(_mm256_sub_ps(p(k), ld(o.as_array())), ld(inv.as_array()))
+            };
+            let tx0 = t(r8.near[0], &r8.o[0], &r8.inv[0]);
+            let ty0 = t(r8.near[1], &r8.o[1], &r8.inv[1]);
+            let tz0 = t(r8.near[2], &r8.o[2], &r8.inv[2]);
+            let tx1 = t(r8.far[0], &r8.o[0], &r8.inv_far[0]);
+            let ty1 = t(r8.far[1], &r8.o[1], &r8.inv_far[1]);
+            let tz1 = t(r8.far[2], &r8.o[2], &r8.inv_far[2]);
+            let tnear = _mm256_max_ps(
+                tx0,
+                _mm256_max_ps(ty0, _mm256_max_ps(tz0, ld(r8.tmin.as_array()))),
+            );
+            let tfar = _mm256_min_ps(
+                tx1,
+                _mm256_min_ps(ty1, _mm256_min_ps(tz1, ld(cull.as_array()))),
+            );
+            u32::from(_mm256_cmp_ps_mask::<_CMP_LE_OS>(tnear, tfar))
+        }
+    }
+
+    /// 8 AVX lanes whose compares give AVX-512 mask registers, for the generic triangle
+    /// kernel. Its operations are only reached from [`woop8`] below, which runs only where
+    /// AVX-512 is present.
+    #[derive(Clone, Copy)]
+    struct M256k(__m256);
+
+    /// `std::ops` for [`M256k`] from the AVX intrinsic `$f`.
+    macro_rules! m256k_op {
+        ($tr:ident, $m:ident, $f:ident) => {
+            impl std::ops::$tr for M256k {
+                type Output = M256k;
+                #[inline(always)]
+                fn $m(self, o: M256k) -> M256k {
+                    // SAFETY: see the type's comment.
+                    M256k(unsafe { $f(self.0, o.0) })
+                }
+            }
+        };
+    }
+    m256k_op!(Add, add, _mm256_add_ps);
+    m256k_op!(Sub, sub, _mm256_sub_ps);
+    m256k_op!(Mul, mul, _mm256_mul_ps);
+    m256k_op!(Div, div, _mm256_div_ps);
+
+    // SAFETY (every `unsafe` block of this impl): see the type's comment.
+    impl Lanes for M256k {
+        type Array = [f32; 8];
+        type Mask = __mmask8;
+        #[inline(always)]
+        fn zero() -> Self {
+            M256k(unsafe { _mm256_setzero_ps() })
+        }
+        #[inline(always)]
+        fn to_lanes(self) -> [f32; 8] {
+            unsafe { store(self.0) }
+        }
+        #[inline(always)]
+        fn from_lanes(a: [f32; 8]) -> Self {
+            M256k(unsafe { ld(&a) })
+        }
+        #[inline(always)]
+        fn eq(self, o: Self) -> __mmask8 {
+            unsafe { _mm256_cmp_ps_mask::<_CMP_EQ_OQ>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn ge(self, o: Self) -> __mmask8 {
+            unsafe { _mm256_cmp_ps_mask::<_CMP_GE_OS>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> __mmask8 {
+            unsafe { _mm256_cmp_ps_mask::<_CMP_LE_OS>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn and_not(a: __mmask8, b: __mmask8) -> __mmask8 {
+            a & !b
+        }
+        #[inline(always)]
+        fn bits(m: __mmask8) -> u32 {
+            u32::from(m)
+        }
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[inline]
+    pub unsafe fn woop8(
+        r: &WoopRay8,
+        rel: &[f32x4; 9],
+        j: usize,
+    ) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+        unsafe {
+            let rel = std::array::from_fn(|c| M256k(_mm256_set1_ps(rel[c].as_array()[j])));
+            let s = |v: &f32x8| M256k(ld(v.as_array()));
             let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
             (
                 ok,

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
-use super::isa::{Counting, Isa, Kernel, Sse2, kernel_accessors};
+use super::isa::{Counting, Isa, Kernel, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
@@ -726,22 +726,12 @@ impl TriangleBvh {
     /// for every triangle the ray crosses); it must be a pure function of its arguments
     /// for the result to be deterministic.
     pub fn intersect_filtered<F: HitFilter>(&self, ray: &Ray, filter: F) -> Option<Hit> {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: `kernel` is only ever set to a kernel the CPU supports.
-            return unsafe { self.intersect_avx2(ray, &filter) };
-        }
-        self.intersect_with::<Sse2, F>(ray, &filter)
+        dispatch!(self.kernel, I => self.intersect_with::<I, F>(ray, &filter))
     }
 
     /// [`Self::occluded`] counting only the triangle hits that `filter` accepts.
     pub fn occluded_filtered<F: HitFilter>(&self, ray: &Ray, filter: F) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect_filtered`.
-            return unsafe { self.occluded_avx2(ray, &filter) };
-        }
-        self.occluded_with::<Sse2, F>(ray, &filter)
+        dispatch!(self.kernel, I => self.occluded_with::<I, F>(ray, &filter))
     }
 
     /// [`Self::intersect_packet`] counting only the triangle hits that `filter` accepts
@@ -752,50 +742,11 @@ impl TriangleBvh {
         hits: &mut HitPacket,
         filter: F,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect_filtered`.
-            return unsafe { self.intersect_packet_avx2(rays, hits, &filter) };
-        }
-        self.intersect_packet_with::<Sse2, F>(rays, hits, &filter)
+        dispatch!(self.kernel, I => self.intersect_packet_with::<I, F>(rays, hits, &filter))
     }
 
     /// [`Self::occluded_packet`] counting only the triangle hits that `filter` accepts.
     pub fn occluded_packet_filtered<F: HitFilter>(&self, rays: &RayPacket, filter: F) -> u8 {
-        #[cfg(target_arch = "x86_64")]
-        if self.kernel == Kernel::Avx2 {
-            // SAFETY: as in `intersect_filtered`.
-            return unsafe { self.occluded_packet_avx2(rays, &filter) };
-        }
-        self.occluded_packet_with::<Sse2, F>(rays, &filter)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_avx2<F: HitFilter>(&self, ray: &Ray, filter: &F) -> Option<Hit> {
-        self.intersect_with::<super::isa::Avx2, F>(ray, filter)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_avx2<F: HitFilter>(&self, ray: &Ray, filter: &F) -> bool {
-        self.occluded_with::<super::isa::Avx2, F>(ray, filter)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn intersect_packet_avx2<F: HitFilter>(
-        &self,
-        rays: &RayPacket,
-        hits: &mut HitPacket,
-        filter: &F,
-    ) {
-        self.intersect_packet_with::<super::isa::Avx2, F>(rays, hits, filter)
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn occluded_packet_avx2<F: HitFilter>(&self, rays: &RayPacket, filter: &F) -> u8 {
-        self.occluded_packet_with::<super::isa::Avx2, F>(rays, filter)
+        dispatch!(self.kernel, I => self.occluded_packet_with::<I, F>(rays, &filter))
     }
 }

@@ -54,8 +54,8 @@ pub struct BenchArgs {
     /// instead of tile by tile in trace order. Same rays; only their memory layout differs.
     #[arg(long)]
     pub pixel_order_rays: bool,
-    /// Traversal kernels: `sse2` or `avx2` (default: the best this CPU runs). Every kernel
-    /// gives the same hits; this is for measuring them.
+    /// Traversal kernels: `sse2`, `avx2` or `avx512` (default: the best this CPU runs). Every
+    /// kernel gives the same hits; this is for measuring them.
     #[arg(long)]
     pub kernel: Option<String>,
     /// Also count, over the frame's rays, the nodes, leaves and triangles one closest-hit

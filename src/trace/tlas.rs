@@ -8,7 +8,7 @@
 //! overlapping bunny instances the object calls were about the same either way (counted with
 //! [`super::top_level_counts`]); the per-lane form does fewer box tests than 8 single rays.
 
-use crate::accel::isa::{Counting, Isa, Kernel, Sse2};
+use crate::accel::isa::{Counting, Isa, dispatch};
 use crate::accel::lanes::{Tally, single_lane, traverse_lanes};
 use crate::accel::node::{EMPTY, LEAF_BIT, cull_of, refresh_culls};
 use crate::accel::traverse::{PacketRays, octant_groups};
@@ -48,22 +48,7 @@ pub(crate) fn closest_packet<F: FnMut(u32, &mut RayPacket, u8)>(
     rays: &mut RayPacket,
     object: F,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if tlas.kernel() == Kernel::Avx2 {
-        // SAFETY: a BVH's kernel is only ever set to one the CPU supports.
-        return unsafe { closest_packet_avx2(tlas, rays, object) };
-    }
-    closest_packet_with::<Sse2, (), F>(tlas, rays, &mut (), object);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn closest_packet_avx2<F: FnMut(u32, &mut RayPacket, u8)>(
-    tlas: &Bvh,
-    rays: &mut RayPacket,
-    object: F,
-) {
-    closest_packet_with::<crate::accel::isa::Avx2, (), F>(tlas, rays, &mut (), object);
+    dispatch!(tlas.kernel(), I => closest_packet_with::<I, (), F>(tlas, rays, &mut (), object));
 }
 
 /// [`closest_packet`] on the portable kernels, counting what it does.
