@@ -14,6 +14,9 @@ use wide::f32x4;
 use super::Aabb;
 use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
 
+#[cfg(target_arch = "x86_64")]
+mod simd;
+
 /// Most SAH bins per axis (used for large nodes; small nodes use fewer).
 const MAX_BINS: usize = 32;
 /// Below this many primitives a subtree is built on one thread.
@@ -213,6 +216,16 @@ impl Info {
 }
 
 fn info_seq(prims: &[PrimRef]) -> Info {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::info_avx2(prims) };
+    }
+    info_sse2(prims)
+}
+
+/// [`info_seq`] in baseline code.
+fn info_sse2(prims: &[PrimRef]) -> Info {
     let mut i = Info::EMPTY;
     for p in prims {
         i.grow(p);
@@ -231,41 +244,66 @@ fn info(prims: &[PrimRef]) -> Info {
     }
 }
 
+/// Bounds of a bin as `lo` and `-hi`, so that growing it is one minimum over both (one
+/// 8-lane instruction with AVX). `-min(-a, -b)` is `max(a, b)` bit for bit: both return
+/// their second operand on ties.
+#[derive(Clone, Copy)]
+#[repr(C, align(32))]
+struct BinBox {
+    lo: f32x4,
+    nhi: f32x4,
+}
+
+impl BinBox {
+    const EMPTY: BinBox = BinBox {
+        lo: INF4,
+        nhi: INF4,
+    };
+    #[inline(always)]
+    fn grow(&mut self, lo: f32x4, nhi: f32x4) {
+        self.lo = self.lo.fast_min(lo);
+        self.nhi = self.nhi.fast_min(nhi);
+    }
+}
+
+/// `-v`, exactly (sign flip, also of zeros).
+#[inline(always)]
+fn neg(v: f32x4) -> f32x4 {
+    v ^ f32x4::splat(-0.0)
+}
+
 /// Per-axis bins (only the first `nb` are used for a node). Each axis has two sets,
 /// bins `k` and `MAX_BINS + k`, filled by alternate primitives and then merged:
 /// consecutive primitives often fall into the same bin, and with one set each update
 /// would wait for the previous one's store.
 #[derive(Clone)]
 pub(crate) struct Bins {
-    lo: [[f32x4; 2 * MAX_BINS]; 3],
-    hi: [[f32x4; 2 * MAX_BINS]; 3],
+    boxes: [[BinBox; 2 * MAX_BINS]; 3],
     n: [[u32; 2 * MAX_BINS]; 3],
 }
 
 impl Bins {
     fn new() -> Box<Self> {
         Box::new(Bins {
-            lo: [[INF4; 2 * MAX_BINS]; 3],
-            hi: [[NINF4; 2 * MAX_BINS]; 3],
+            boxes: [[BinBox::EMPTY; 2 * MAX_BINS]; 3],
             n: [[0; 2 * MAX_BINS]; 3],
         })
     }
     fn reset(&mut self, nb: usize) {
         for a in 0..3 {
             for set in [0, MAX_BINS] {
-                self.lo[a][set..set + nb].fill(INF4);
-                self.hi[a][set..set + nb].fill(NINF4);
+                self.boxes[a][set..set + nb].fill(BinBox::EMPTY);
                 self.n[a][set..set + nb].fill(0);
             }
         }
     }
-    /// Adds `p` to bins `k` (per axis) of set `set` (0 or `MAX_BINS`).
+    /// Adds the box `lo`, `-nhi` to bins `k` (per axis) of set `set` (0 or `MAX_BINS`).
     #[inline(always)]
-    fn add(&mut self, set: usize, k: [i32; 4], p: &PrimRef) {
+    fn add(&mut self, set: usize, k: [i32; 4], lo: f32x4, nhi: f32x4) {
         for a in 0..3 {
-            let k = set + k[a] as usize;
-            self.lo[a][k] = self.lo[a][k].fast_min(p.lo);
-            self.hi[a][k] = self.hi[a][k].fast_max(p.hi);
+            // bin indices are clamped to `..nb`: the mask only drops the bounds check
+            let k = (set + k[a] as usize) & (2 * MAX_BINS - 1);
+            self.boxes[a][k].grow(lo, nhi);
             self.n[a][k] += 1;
         }
     }
@@ -273,8 +311,8 @@ impl Bins {
     fn fold(&mut self, nb: usize) {
         for a in 0..3 {
             for k in 0..nb {
-                self.lo[a][k] = self.lo[a][k].fast_min(self.lo[a][MAX_BINS + k]);
-                self.hi[a][k] = self.hi[a][k].fast_max(self.hi[a][MAX_BINS + k]);
+                let o = self.boxes[a][MAX_BINS + k];
+                self.boxes[a][k].grow(o.lo, o.nhi);
                 self.n[a][k] += self.n[a][MAX_BINS + k];
             }
         }
@@ -283,8 +321,7 @@ impl Bins {
     fn merge(mut self: Box<Self>, o: Box<Bins>) -> Box<Bins> {
         for a in 0..3 {
             for k in 0..MAX_BINS {
-                self.lo[a][k] = self.lo[a][k].fast_min(o.lo[a][k]);
-                self.hi[a][k] = self.hi[a][k].fast_max(o.hi[a][k]);
+                self.boxes[a][k].grow(o.boxes[a][k].lo, o.boxes[a][k].nhi);
                 self.n[a][k] += o.n[a][k];
             }
         }
@@ -332,15 +369,27 @@ impl Mapping {
 
 /// Bins `prims` into the first `nb` bins of (reset) `b`.
 fn bin_seq(prims: &[PrimRef], m: &Mapping, nb: usize, b: &mut Bins) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        unsafe { simd::bin_seq_avx2(prims, m, b) };
+        b.fold(nb);
+        return;
+    }
+    bin_seq_sse2(prims, m, b);
+    b.fold(nb);
+}
+
+/// [`bin_seq`] without its fold, in baseline code.
+fn bin_seq_sse2(prims: &[PrimRef], m: &Mapping, b: &mut Bins) {
     let mut pairs = prims.chunks_exact(2);
     for pair in &mut pairs {
-        b.add(0, m.bin(&pair[0]), &pair[0]);
-        b.add(MAX_BINS, m.bin(&pair[1]), &pair[1]);
+        b.add(0, m.bin(&pair[0]), pair[0].lo, neg(pair[0].hi));
+        b.add(MAX_BINS, m.bin(&pair[1]), pair[1].lo, neg(pair[1].hi));
     }
     for p in pairs.remainder() {
-        b.add(0, m.bin(p), p);
+        b.add(0, m.bin(p), p.lo, neg(p.hi));
     }
-    b.fold(nb);
 }
 
 /// Outcome of [`split`].
@@ -387,6 +436,56 @@ fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> [[i32; 4]; SMALL_SW
     rank
 }
 
+/// Leaf cost factor (blocks) of `k` primitives, for `k <= SMALL_SWEEP`.
+type BlocksOf = [f64; SMALL_SWEEP + 1];
+
+/// The split of lowest SAH cost of `prims` over the orders `orders` (per axis): `(cost,
+/// axis, k)`, the first `k` of the order going left.
+fn sweep_costs(
+    prims: &[PrimRef],
+    orders: &[[u8; SMALL_SWEEP]; 3],
+    blocks: &BlocksOf,
+) -> (f64, usize, usize) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::sweep_costs_avx2(prims, orders, blocks) };
+    }
+    sweep_costs_sse2(prims, orders, blocks)
+}
+
+/// [`sweep_costs`] in baseline code.
+fn sweep_costs_sse2(
+    prims: &[PrimRef],
+    orders: &[[u8; SMALL_SWEEP]; 3],
+    blocks: &BlocksOf,
+) -> (f64, usize, usize) {
+    let n = prims.len();
+    let mut best = (f64::INFINITY, 0usize, 0usize);
+    for (a, ord) in orders.iter().enumerate() {
+        // Sweep the split positions: right boxes first, then left boxes
+        let mut rcost = [0f64; SMALL_SWEEP];
+        let (mut lo, mut hi) = (INF4, NINF4);
+        for k in (1..n).rev() {
+            let pr = &prims[ord[k] as usize];
+            lo = lo.fast_min(pr.lo);
+            hi = hi.fast_max(pr.hi);
+            rcost[k] = area(lo, hi) * blocks[n - k];
+        }
+        let (mut lo, mut hi) = (INF4, NINF4);
+        for k in 1..n {
+            let pr = &prims[ord[k - 1] as usize];
+            lo = lo.fast_min(pr.lo);
+            hi = hi.fast_max(pr.hi);
+            let c = area(lo, hi) * blocks[k] + rcost[k];
+            if c < best.0 {
+                best = (c, a, k);
+            }
+        }
+    }
+    best
+}
+
 /// Exact SAH sweep for small nodes (`n <= SMALL_SWEEP`).
 #[inline(never)]
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
@@ -398,11 +497,9 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
     if n <= p.max_leaf && leaf <= p.trav_cost as f64 {
         return Split::Leaf;
     }
-    let blocks_of =
-        std::array::from_fn::<f64, { SMALL_SWEEP + 1 }, _>(|k| ((k + p.block - 1) >> shift) as f64);
+    let blocks_of: BlocksOf = std::array::from_fn(|k| ((k + p.block - 1) >> shift) as f64);
     let blocks = |k: usize| blocks_of[k];
     let mut orders = [[0u8; SMALL_SWEEP]; 3];
-    let mut best = (f64::INFINITY, 0usize, 0usize);
     // Order the primitives by centroid along each axis (stable)
     let mut centres = [f32x4::ZERO; SMALL_SWEEP];
     for (c, pr) in centres.iter_mut().zip(prims.iter()) {
@@ -414,28 +511,7 @@ fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -
             orders[a][r[a] as usize & (SMALL_SWEEP - 1)] = i as u8;
         }
     }
-    for (a, ord) in orders.iter().enumerate() {
-        // Sweep the split positions: right boxes first, then left boxes
-        let mut rcost = [0f64; SMALL_SWEEP];
-        let (mut lo, mut hi) = (INF4, NINF4);
-        for k in (1..n).rev() {
-            let pr = &prims[ord[k] as usize];
-            lo = lo.fast_min(pr.lo);
-            hi = hi.fast_max(pr.hi);
-            rcost[k] = area(lo, hi) * blocks(n - k);
-        }
-        let (mut lo, mut hi) = (INF4, NINF4);
-        for k in 1..n {
-            let pr = &prims[ord[k - 1] as usize];
-            lo = lo.fast_min(pr.lo);
-            hi = hi.fast_max(pr.hi);
-            let c = area(lo, hi) * blocks(k) + rcost[k];
-            if c < best.0 {
-                best = (c, a, k);
-            }
-        }
-    }
-    let (cost, a, k) = best;
+    let (cost, a, k) = sweep_costs(prims, &orders, &blocks_of);
     if n <= p.max_leaf {
         let parea = area(inf.lo, inf.hi);
         let sah = if parea > 0.0 {
@@ -492,6 +568,22 @@ fn best_binned_split(
     scale: &[f32; 4],
     blocks: impl Fn(usize) -> f64,
 ) -> (f64, usize, usize) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::best_binned_split_avx2(bins, nb, n, scale, blocks) };
+    }
+    best_binned_split_sse2(bins, nb, n, scale, blocks)
+}
+
+/// [`best_binned_split`] in baseline code.
+fn best_binned_split_sse2(
+    bins: &Bins,
+    nb: usize,
+    n: usize,
+    scale: &[f32; 4],
+    blocks: impl Fn(usize) -> f64,
+) -> (f64, usize, usize) {
     let mut best = (f64::INFINITY, 0usize, 0usize);
     for a in 0..3 {
         if scale[a] == 0.0 {
@@ -499,26 +591,22 @@ fn best_binned_split(
         }
         // right-to-left sweep
         let mut rcost = [0.0f64; MAX_BINS];
-        let mut rlo = INF4;
-        let mut rhi = NINF4;
+        let mut right = BinBox::EMPTY;
         let mut rn = 0usize;
         for k in (1..nb).rev() {
-            rlo = rlo.fast_min(bins.lo[a][k]);
-            rhi = rhi.fast_max(bins.hi[a][k]);
+            right.grow(bins.boxes[a][k].lo, bins.boxes[a][k].nhi);
             rn += bins.n[a][k] as usize;
-            rcost[k] = area(rlo, rhi) * blocks(rn);
+            rcost[k] = area(right.lo, neg(right.nhi)) * blocks(rn);
         }
-        let mut llo = INF4;
-        let mut lhi = NINF4;
+        let mut left = BinBox::EMPTY;
         let mut ln = 0usize;
         for k in 1..nb {
-            llo = llo.fast_min(bins.lo[a][k - 1]);
-            lhi = lhi.fast_max(bins.hi[a][k - 1]);
+            left.grow(bins.boxes[a][k - 1].lo, bins.boxes[a][k - 1].nhi);
             ln += bins.n[a][k - 1] as usize;
             if ln == 0 || ln == n {
                 continue;
             }
-            let c = area(llo, lhi) * blocks(ln) + rcost[k];
+            let c = area(left.lo, neg(left.nhi)) * blocks(ln) + rcost[k];
             if c < best.0 {
                 best = (c, a, k);
             }
@@ -532,6 +620,22 @@ fn best_binned_split(
 /// Returns the count of the left side and the bounds of both sides.
 #[inline(never)]
 fn partition(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+) -> (usize, Info, Info) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::partition_avx2(prims, ids, m, a, k) };
+    }
+    partition_sse2(prims, ids, m, a, k)
+}
+
+/// [`partition`] in baseline code.
+fn partition_sse2(
     prims: &mut [PrimRef],
     ids: &mut [u32],
     m: &Mapping,
@@ -565,6 +669,47 @@ fn partition(
     (i, li, ri)
 }
 
+/// Bounds of the left- and right-goers of `chunk` (on axis `a`, bins below `k` go left),
+/// and the positions of those not on side `in_left`, ascending.
+fn scan_chunk(
+    chunk: &[PrimRef],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+    in_left: bool,
+) -> (Info, Info, Vec<u32>) {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::scan_chunk_avx2(chunk, m, a, k, in_left) };
+    }
+    scan_chunk_sse2(chunk, m, a, k, in_left)
+}
+
+/// [`scan_chunk`] in baseline code.
+fn scan_chunk_sse2(
+    chunk: &[PrimRef],
+    m: &Mapping,
+    a: usize,
+    k: i32,
+    in_left: bool,
+) -> (Info, Info, Vec<u32>) {
+    let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
+    let mut misplaced = Vec::new();
+    for (i, pr) in chunk.iter().enumerate() {
+        let l = m.bin(pr)[a] < k;
+        if l {
+            li.grow(pr);
+        } else {
+            ri.grow(pr);
+        }
+        if l != in_left {
+            misplaced.push(i as u32);
+        }
+    }
+    (li, ri, misplaced)
+}
+
 /// Primitives per task of the parallel partition: fixed, so that the result does not
 /// depend on the thread count.
 const PAR_CHUNK: usize = PAR_BINNING / 4;
@@ -582,26 +727,10 @@ fn partition_par(
     k: i32,
     left: usize,
 ) -> Option<(usize, Info, Info)> {
-    let goes_left = |pr: &PrimRef| m.bin(pr)[a] < k;
     // Classify each chunk of both sides: bounds of its left- and right-goers, and the
     // (chunk-local) positions of its misplaced primitives, ascending
     let (pa, pb) = prims.split_at(left);
-    let scan = |chunk: &[PrimRef], in_left: bool| {
-        let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
-        let mut misplaced = Vec::new();
-        for (i, pr) in chunk.iter().enumerate() {
-            let l = goes_left(pr);
-            if l {
-                li.grow(pr);
-            } else {
-                ri.grow(pr);
-            }
-            if l != in_left {
-                misplaced.push(i as u32);
-            }
-        }
-        (li, ri, misplaced)
-    };
+    let scan = |chunk: &[PrimRef], in_left: bool| scan_chunk(chunk, m, a, k, in_left);
     let (sa, sb): (Vec<_>, Vec<_>) = rayon::join(
         || pa.par_chunks(PAR_CHUNK).map(|c| scan(c, true)).collect(),
         || pb.par_chunks(PAR_CHUNK).map(|c| scan(c, false)).collect(),
@@ -1207,6 +1336,129 @@ mod tests {
             11.0
         );
         assert_eq!(area_sse2(INF4, NINF4), 0.0);
+    }
+
+    fn bins_bits(b: &Bins) -> Vec<(u32, [u32; 8])> {
+        let mut out = Vec::new();
+        for a in 0..3 {
+            for k in 0..2 * MAX_BINS {
+                let (l, h) = (b.boxes[a][k].lo.to_array(), b.boxes[a][k].nhi.to_array());
+                let lanes = std::array::from_fn(|i| if i < 4 { l[i] } else { h[i - 4] }.to_bits());
+                out.push((b.n[a][k], lanes));
+            }
+        }
+        out
+    }
+
+    /// Random boxes plus boxes with signed zeros, where minima and maxima tie between
+    /// `+0` and `-0` (which one a pass keeps depends on its operand order).
+    fn prims_with_signed_zeros(n: usize) -> (Vec<PrimRef>, Vec<u32>) {
+        let (mut prims, _) = random_prims(n);
+        for i in (0..n).step_by(7) {
+            prims[i] = if i % 2 == 0 {
+                PrimRef::new([-0.0, 0.0, -0.0], [0.0, -0.0, 0.5])
+            } else {
+                PrimRef::new([0.0, -0.0, 0.0], [-0.0, 0.0, 0.25])
+            };
+        }
+        (prims, (0..n as u32).collect())
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_passes_are_the_baseline_passes_bit_for_bit() {
+        if !simd::has_avx2() {
+            return;
+        }
+        let (prims, ids) = prims_with_signed_zeros(5003);
+        // SAFETY (all `simd` calls): the CPU has AVX2
+        let inf = info_sse2(&prims);
+        assert_eq!(
+            info_bits(&inf),
+            info_bits(&unsafe { simd::info_avx2(&prims) })
+        );
+        assert_eq!(inf.lo.to_array()[0].to_bits(), (-0.0f32).to_bits());
+        for nb in [8, 16, 32] {
+            let m = Mapping::new(&inf, nb);
+            let (mut base, mut avx) = (Bins::new(), Bins::new());
+            bin_seq_sse2(&prims, &m, &mut base);
+            unsafe { simd::bin_seq_avx2(&prims, &m, &mut avx) };
+            assert_eq!(bins_bits(&base), bins_bits(&avx), "{nb} bins");
+            let binned: u32 = base.n[0].iter().sum();
+            assert_eq!(binned as usize, prims.len());
+            for (a, k) in [(0, nb / 2), (1, nb / 3), (2, 1)] {
+                let k = k as i32;
+                let (mut bp, mut bi) = (prims.clone(), ids.clone());
+                let (bmid, bl, br) = partition_sse2(&mut bp, &mut bi, &m, a, k);
+                let (mut vp, mut vi) = (prims.clone(), ids.clone());
+                let (vmid, vl, vr) = unsafe { simd::partition_avx2(&mut vp, &mut vi, &m, a, k) };
+                assert!(0 < bmid && bmid < prims.len(), "axis {a} bin {k}: {bmid}");
+                assert_eq!(bmid, vmid);
+                assert_eq!((bits(&bp), &bi), (bits(&vp), &vi));
+                assert_eq!(
+                    (info_bits(&bl), info_bits(&br)),
+                    (info_bits(&vl), info_bits(&vr))
+                );
+                for block in [1, 4] {
+                    let blocks = |k: usize| k.div_ceil(block) as f64;
+                    let scale = m.scale.to_array();
+                    let want = best_binned_split_sse2(&base, nb, prims.len(), &scale, blocks);
+                    let got = unsafe {
+                        simd::best_binned_split_avx2(&base, nb, prims.len(), &scale, blocks)
+                    };
+                    assert!(want.0.is_finite() && want.2 > 0);
+                    assert_eq!(
+                        (want.0.to_bits(), want.1, want.2),
+                        (got.0.to_bits(), got.1, got.2)
+                    );
+                }
+                for in_left in [false, true] {
+                    let (bl, br, bm) = scan_chunk_sse2(&prims, &m, a, k, in_left);
+                    let (vl, vr, vm) = unsafe { simd::scan_chunk_avx2(&prims, &m, a, k, in_left) };
+                    assert!(!bm.is_empty());
+                    assert_eq!(bm, vm);
+                    assert_eq!(
+                        (info_bits(&bl), info_bits(&br)),
+                        (info_bits(&vl), info_bits(&vr))
+                    );
+                }
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_small_node_sweep_is_the_baseline_sweep_bit_for_bit() {
+        if !simd::has_avx2() {
+            return;
+        }
+        let (prims, _) = prims_with_signed_zeros(3000);
+        let mut at = 0;
+        for n in (2..=SMALL_SWEEP).cycle().take(400) {
+            let node = &prims[at..at + n];
+            at = (at + n) % (prims.len() - SMALL_SWEEP);
+            let mut centres = [f32x4::ZERO; SMALL_SWEEP];
+            for (c, p) in centres.iter_mut().zip(node) {
+                *c = centre(p);
+            }
+            let mut orders = [[0u8; SMALL_SWEEP]; 3];
+            for (i, r) in stable_ranks(&centres, n)[..n].iter().enumerate() {
+                for a in 0..3 {
+                    orders[a][r[a] as usize] = i as u8;
+                }
+            }
+            for block in [1, 4] {
+                let blocks: BlocksOf = std::array::from_fn(|k| k.div_ceil(block) as f64);
+                let want = sweep_costs_sse2(node, &orders, &blocks);
+                // SAFETY: the CPU has AVX2
+                let got = unsafe { simd::sweep_costs_avx2(node, &orders, &blocks) };
+                assert!(want.0.is_finite() && 0 < want.2 && want.2 < n, "{want:?}");
+                assert_eq!(
+                    (want.0.to_bits(), want.1, want.2),
+                    (got.0.to_bits(), got.1, got.2)
+                );
+            }
+        }
     }
 
     #[test]
