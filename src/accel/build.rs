@@ -53,11 +53,13 @@ pub(crate) struct PrimRef {
 }
 
 impl PrimRef {
-    /// From corner coordinates.
+    /// From corner coordinates. Zeros are made positive (`-0 + 0 = +0`): without `-0`,
+    /// minima and maxima never tie between different bits, so the bounds of a set do not
+    /// depend on the order it is visited in (the partition grows them in scan order).
     pub fn new(lo: [f32; 3], hi: [f32; 3]) -> Self {
         PrimRef {
-            lo: f32x4::from([lo[0], lo[1], lo[2], 0.0]),
-            hi: f32x4::from([hi[0], hi[1], hi[2], 0.0]),
+            lo: f32x4::from([lo[0], lo[1], lo[2], 0.0]) + f32x4::ZERO,
+            hi: f32x4::from([hi[0], hi[1], hi[2], 0.0]) + f32x4::ZERO,
         }
     }
 }
@@ -280,6 +282,8 @@ fn neg(v: f32x4) -> f32x4 {
 pub(crate) struct Bins {
     boxes: [[BinBox; 2 * MAX_BINS]; 3],
     n: [[u32; 2 * MAX_BINS]; 3],
+    /// Positions of misplaced primitives, for [`partition`] (kept to reuse its memory).
+    misplaced: Vec<u32>,
 }
 
 impl Bins {
@@ -287,6 +291,7 @@ impl Bins {
         Box::new(Bins {
             boxes: [[BinBox::EMPTY; 2 * MAX_BINS]; 3],
             n: [[0; 2 * MAX_BINS]; 3],
+            misplaced: Vec::new(),
         })
     }
     fn reset(&mut self, nb: usize) {
@@ -417,8 +422,21 @@ const SMALL_SWEEP: usize = 16;
 /// Position of each primitive in its stable ascending order of centroids, per axis (lane
 /// `a` = axis `a`; the index breaks ties), from all pairwise comparisons: no data-dependent
 /// branch, unlike a sort. Centroids are finite (the builder takes finite boxes only).
+fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> Ranks {
+    #[cfg(target_arch = "x86_64")]
+    if simd::has_avx2() {
+        // SAFETY: the CPU has AVX2
+        return unsafe { simd::stable_ranks_avx2(centres, n) };
+    }
+    stable_ranks_sse2(centres, n)
+}
+
+/// Rank of each primitive per axis (lane), as from [`stable_ranks`].
+type Ranks = [[i32; 4]; SMALL_SWEEP];
+
+/// [`stable_ranks`] in baseline code.
 #[inline(always)]
-fn stable_ranks(centres: &[f32x4; SMALL_SWEEP], n: usize) -> [[i32; 4]; SMALL_SWEEP] {
+fn stable_ranks_sse2(centres: &[f32x4; SMALL_SWEEP], n: usize) -> Ranks {
     let one = f32x4::splat(1.0);
     let mut rank = [[0i32; 4]; SMALL_SWEEP];
     for i in 0..n {
@@ -551,7 +569,7 @@ fn bin_node(prims: &[PrimRef], m: &Mapping, nb: usize, bins: &mut Bins) {
                 b
             })
             .reduce(Bins::new, Bins::merge);
-        *bins = *par;
+        (bins.boxes, bins.n) = (par.boxes, par.n);
     } else {
         bins.reset(nb);
         bin_seq(prims, m, nb, bins);
@@ -615,27 +633,44 @@ fn best_binned_split_sse2(
     best
 }
 
-/// Reorders `prims` / `ids` so that those whose bin on axis `a` is below `k` come first
-/// (Hoare: each primitive is classified once and only misplaced pairs are swapped).
-/// Returns the count of the left side and the bounds of both sides.
+/// Reorders `prims` / `ids` so that those whose bin on axis `a` is below `k` come first,
+/// given the size `left` of the left side (from the bin counts); the result is that of
+/// Hoare's loop ([`partition_hoare`]), which swaps the `j`-th right-goer before `left`
+/// (ascending) with the `j`-th left-goer from `left` on (descending). Both sides are
+/// scanned without a data-dependent branch (Hoare's loop mispredicts about every other
+/// primitive), then the misplaced pairs are exchanged. Returns `left` and the bounds of
+/// both sides.
 #[inline(never)]
 fn partition(
     prims: &mut [PrimRef],
     ids: &mut [u32],
     m: &Mapping,
-    a: usize,
-    k: i32,
+    (a, k): (usize, i32),
+    left: usize,
+    misplaced: &mut Vec<u32>,
 ) -> (usize, Info, Info) {
-    #[cfg(target_arch = "x86_64")]
-    if simd::has_avx2() {
-        // SAFETY: the CPU has AVX2
-        return unsafe { simd::partition_avx2(prims, ids, m, a, k) };
+    let n = prims.len();
+    if misplaced.len() < n {
+        misplaced.resize(n, 0);
     }
-    partition_sse2(prims, ids, m, a, k)
+    let (out_a, out_b) = misplaced[..n].split_at_mut(left);
+    let (la, ra, count_a) = scan_chunk(&prims[..left], m, a, k, true, out_a);
+    let (lb, rb, count_b) = scan_chunk(&prims[left..], m, a, k, false, out_b);
+    if count_a != count_b {
+        // (the bin counts are those of the same classification: cannot happen)
+        return partition_hoare(prims, ids, m, a, k);
+    }
+    for (&i, &j) in out_a[..count_a].iter().zip(out_b[..count_b].iter().rev()) {
+        let (i, j) = (i as usize, left + j as usize);
+        prims.swap(i, j);
+        ids.swap(i, j);
+    }
+    (left, la.merge(lb), ra.merge(rb))
 }
 
-/// [`partition`] in baseline code.
-fn partition_sse2(
+/// Hoare's partition (each primitive is classified once and only misplaced pairs are
+/// swapped): what [`partition`] computes, when the size of the left side is not known.
+fn partition_hoare(
     prims: &mut [PrimRef],
     ids: &mut [u32],
     m: &Mapping,
@@ -670,20 +705,22 @@ fn partition_sse2(
 }
 
 /// Bounds of the left- and right-goers of `chunk` (on axis `a`, bins below `k` go left),
-/// and the positions of those not on side `in_left`, ascending.
+/// and the positions of those not on side `in_left`, ascending, written to the start of
+/// `out` (at least as long as `chunk`); with their count.
 fn scan_chunk(
     chunk: &[PrimRef],
     m: &Mapping,
     a: usize,
     k: i32,
     in_left: bool,
-) -> (Info, Info, Vec<u32>) {
+    out: &mut [u32],
+) -> (Info, Info, usize) {
     #[cfg(target_arch = "x86_64")]
     if simd::has_avx2() {
         // SAFETY: the CPU has AVX2
-        return unsafe { simd::scan_chunk_avx2(chunk, m, a, k, in_left) };
+        return unsafe { simd::scan_chunk_avx2(chunk, m, a, k, in_left, out) };
     }
-    scan_chunk_sse2(chunk, m, a, k, in_left)
+    scan_chunk_sse2(chunk, m, a, k, in_left, out)
 }
 
 /// [`scan_chunk`] in baseline code.
@@ -693,9 +730,10 @@ fn scan_chunk_sse2(
     a: usize,
     k: i32,
     in_left: bool,
-) -> (Info, Info, Vec<u32>) {
+    out: &mut [u32],
+) -> (Info, Info, usize) {
     let (mut li, mut ri) = (Info::EMPTY, Info::EMPTY);
-    let mut misplaced = Vec::new();
+    let mut count = 0;
     for (i, pr) in chunk.iter().enumerate() {
         let l = m.bin(pr)[a] < k;
         if l {
@@ -703,11 +741,10 @@ fn scan_chunk_sse2(
         } else {
             ri.grow(pr);
         }
-        if l != in_left {
-            misplaced.push(i as u32);
-        }
+        out[count] = i as u32;
+        count += (l != in_left) as usize;
     }
-    (li, ri, misplaced)
+    (li, ri, count)
 }
 
 /// Primitives per task of the parallel partition: fixed, so that the result does not
@@ -730,7 +767,12 @@ fn partition_par(
     // Classify each chunk of both sides: bounds of its left- and right-goers, and the
     // (chunk-local) positions of its misplaced primitives, ascending
     let (pa, pb) = prims.split_at(left);
-    let scan = |chunk: &[PrimRef], in_left: bool| scan_chunk(chunk, m, a, k, in_left);
+    let scan = |chunk: &[PrimRef], in_left: bool| {
+        let mut out = vec![0; chunk.len()];
+        let (li, ri, count) = scan_chunk(chunk, m, a, k, in_left, &mut out);
+        out.truncate(count);
+        (li, ri, out)
+    };
     let (sa, sb): (Vec<_>, Vec<_>) = rayon::join(
         || pa.par_chunks(PAR_CHUNK).map(|c| scan(c, true)).collect(),
         || pb.par_chunks(PAR_CHUNK).map(|c| scan(c, false)).collect(),
@@ -855,13 +897,14 @@ fn split(
     }
     // Partition the primitives
     let (_, a, k) = best;
+    let left = bins.n[a][..k].iter().map(|&c| c as usize).sum();
     let par = if n >= PAR_PARTITION {
-        let left = bins.n[a][..k].iter().map(|&c| c as usize).sum();
         partition_par(prims, ids, &m, a, k as i32, left)
     } else {
         None
     };
-    let (mid, li, ri) = par.unwrap_or_else(|| partition(prims, ids, &m, a, k as i32));
+    let (mid, li, ri) =
+        par.unwrap_or_else(|| partition(prims, ids, &m, (a, k as i32), left, &mut bins.misplaced));
     if mid == 0 || mid == n {
         median_split(prims, p)
     } else {
@@ -1377,7 +1420,9 @@ mod tests {
             info_bits(&inf),
             info_bits(&unsafe { simd::info_avx2(&prims) })
         );
-        assert_eq!(inf.lo.to_array()[0].to_bits(), (-0.0f32).to_bits());
+        // the corners' zeros are all +0, whatever the input's sign
+        assert_eq!(inf.lo.to_array()[0].to_bits(), 0);
+        assert_eq!(prims[7].hi.to_array()[0].to_bits(), 0);
         for nb in [8, 16, 32] {
             let m = Mapping::new(&inf, nb);
             let (mut base, mut avx) = (Bins::new(), Bins::new());
@@ -1389,9 +1434,11 @@ mod tests {
             for (a, k) in [(0, nb / 2), (1, nb / 3), (2, 1)] {
                 let k = k as i32;
                 let (mut bp, mut bi) = (prims.clone(), ids.clone());
-                let (bmid, bl, br) = partition_sse2(&mut bp, &mut bi, &m, a, k);
+                let (bmid, bl, br) = partition_hoare(&mut bp, &mut bi, &m, a, k);
+                let left = prims.iter().filter(|p| m.bin(p)[a] < k).count();
                 let (mut vp, mut vi) = (prims.clone(), ids.clone());
-                let (vmid, vl, vr) = unsafe { simd::partition_avx2(&mut vp, &mut vi, &m, a, k) };
+                let mut scratch = Vec::new();
+                let (vmid, vl, vr) = partition(&mut vp, &mut vi, &m, (a, k), left, &mut scratch);
                 assert!(0 < bmid && bmid < prims.len(), "axis {a} bin {k}: {bmid}");
                 assert_eq!(bmid, vmid);
                 assert_eq!((bits(&bp), &bi), (bits(&vp), &vi));
@@ -1413,10 +1460,13 @@ mod tests {
                     );
                 }
                 for in_left in [false, true] {
-                    let (bl, br, bm) = scan_chunk_sse2(&prims, &m, a, k, in_left);
-                    let (vl, vr, vm) = unsafe { simd::scan_chunk_avx2(&prims, &m, a, k, in_left) };
-                    assert!(!bm.is_empty());
-                    assert_eq!(bm, vm);
+                    let (mut bm, mut vm) = (vec![0; prims.len()], vec![0; prims.len()]);
+                    let (bl, br, bc) = scan_chunk_sse2(&prims, &m, a, k, in_left, &mut bm);
+                    let (vl, vr, vc) =
+                        unsafe { simd::scan_chunk_avx2(&prims, &m, a, k, in_left, &mut vm) };
+                    let want = if in_left { prims.len() - left } else { left };
+                    assert_eq!((bc, vc), (want, want));
+                    assert_eq!(bm[..bc], vm[..vc]);
                     assert_eq!(
                         (info_bits(&bl), info_bits(&br)),
                         (info_bits(&vl), info_bits(&vr))
@@ -1441,8 +1491,21 @@ mod tests {
             for (c, p) in centres.iter_mut().zip(node) {
                 *c = centre(p);
             }
+            let ranks = stable_ranks_sse2(&centres, n);
+            // SAFETY: the CPU has AVX2
+            assert_eq!(
+                ranks,
+                unsafe { simd::stable_ranks_avx2(&centres, n) },
+                "{n}"
+            );
+            for a in 0..3 {
+                // a permutation of 0..n per axis
+                let mut seen: Vec<i32> = ranks[..n].iter().map(|r| r[a]).collect();
+                seen.sort();
+                assert_eq!(seen, (0..n as i32).collect::<Vec<_>>(), "{n}");
+            }
             let mut orders = [[0u8; SMALL_SWEEP]; 3];
-            for (i, r) in stable_ranks(&centres, n)[..n].iter().enumerate() {
+            for (i, r) in ranks[..n].iter().enumerate() {
                 for a in 0..3 {
                     orders[a][r[a] as usize] = i as u8;
                 }
@@ -1488,7 +1551,7 @@ mod tests {
             let left = prims.iter().filter(|p| m.bin(p)[a] < k).count();
             assert!(PAR_CHUNK < left && left < prims.len() - PAR_CHUNK, "{left}");
             let (mut sp, mut si) = (prims.clone(), ids.clone());
-            let (mid, li, ri) = partition(&mut sp, &mut si, &m, a, k);
+            let (mid, li, ri) = partition_hoare(&mut sp, &mut si, &m, a, k);
             let (mut pp, mut pi) = (prims.clone(), ids.clone());
             let par = partition_par(&mut pp, &mut pi, &m, a, k, left);
             let (pmid, pli, pri) = par.expect("the left count is right");

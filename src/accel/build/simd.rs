@@ -1,15 +1,15 @@
-//! AVX2 copies of the builder's passes over the primitives (binning, bounds, partition).
-//! Each does the f32 operations of its baseline twin in `build.rs` in the same order, so
-//! its results are the same bit for bit and the tree does not depend on the CPU; it is
-//! faster because a box grows by one 8-lane minimum of (`lo`, `-hi`) instead of a
-//! minimum and a maximum.
+//! AVX2 copies of the builder's passes over the primitives (binning, bounds, partition
+//! scan, SAH sweeps). Each gives the results of its baseline twin in `build.rs` bit for
+//! bit (the same f32 / f64 operations, in the same order where the order matters), so
+//! the tree does not depend on the CPU; it is faster because a box grows by one 8-lane
+//! minimum of (`lo`, `-hi`) instead of a minimum and a maximum.
 
 use std::arch::x86_64::*;
 use std::sync::OnceLock;
 
 use wide::f32x4;
 
-use super::{Bins, BlocksOf, Info, MAX_BINS, Mapping, PrimRef, SMALL_SWEEP};
+use super::{Bins, BlocksOf, Info, MAX_BINS, Mapping, PrimRef, Ranks, SMALL_SWEEP};
 
 /// Whether the AVX2 passes run (checked once).
 #[inline(always)]
@@ -114,14 +114,6 @@ impl Acc {
     }
 }
 
-/// Whether `p` goes left of bin `k` on axis `a`.
-#[inline]
-#[target_feature(enable = "avx2")]
-fn goes_left(p: &Prim, a: usize, k: __m128i) -> bool {
-    let below = _mm_movemask_ps(_mm_castsi128_ps(_mm_cmplt_epi32(p.bin, k)));
-    (below >> a) & 1 != 0
-}
-
 /// `bin_seq_sse2`: bins `prims` into both sets of `b` (not folded).
 #[target_feature(enable = "avx2")]
 pub(super) fn bin_seq_avx2(prims: &[PrimRef], m: &Mapping, b: &mut Bins) {
@@ -167,55 +159,9 @@ pub(super) fn info_avx2(prims: &[PrimRef]) -> Info {
     acc.info()
 }
 
-/// `partition_sse2`: the same Hoare partition, each side grown in the same order.
-#[target_feature(enable = "avx2")]
-pub(super) fn partition_avx2(
-    prims: &mut [PrimRef],
-    ids: &mut [u32],
-    m: &Mapping,
-    a: usize,
-    k: i32,
-) -> (usize, Info, Info) {
-    let m = Map::new(m);
-    let kv = _mm_set1_epi32(k);
-    let (mut li, mut ri) = (Acc::empty(), Acc::empty());
-    let mut i = 0;
-    let mut j = prims.len();
-    'outer: loop {
-        // the first right-goer from the left, the first left-goer from the right
-        let right_goer = loop {
-            if i >= j {
-                break 'outer;
-            }
-            let q = prepare(&prims[i], &m);
-            if !goes_left(&q, a, kv) {
-                break q;
-            }
-            li.grow(&q);
-            i += 1;
-        };
-        let left_goer = loop {
-            if i >= j {
-                break 'outer;
-            }
-            let q = prepare(&prims[j - 1], &m);
-            if goes_left(&q, a, kv) {
-                break q;
-            }
-            ri.grow(&q);
-            j -= 1;
-        };
-        prims.swap(i, j - 1);
-        ids.swap(i, j - 1);
-        li.grow(&left_goer);
-        ri.grow(&right_goer);
-        i += 1;
-        j -= 1;
-    }
-    (i, li.info(), ri.info())
-}
-
-/// `scan_chunk_sse2`.
+/// `scan_chunk_sse2`, without a data-dependent branch: each primitive grows both sides,
+/// the other side by an infinite box (bounds do not depend on the order they are grown
+/// in, see `PrimRef::new`), and its position is written whether it counts or not.
 #[target_feature(enable = "avx2")]
 pub(super) fn scan_chunk_avx2(
     chunk: &[PrimRef],
@@ -223,24 +169,30 @@ pub(super) fn scan_chunk_avx2(
     a: usize,
     k: i32,
     in_left: bool,
-) -> (Info, Info, Vec<u32>) {
+    out: &mut [u32],
+) -> (Info, Info, usize) {
     let m = Map::new(m);
     let kv = _mm_set1_epi32(k);
+    let axis = _mm256_set1_epi32(a as i32);
+    let inf = _mm256_set1_ps(f32::INFINITY);
     let (mut li, mut ri) = (Acc::empty(), Acc::empty());
-    let mut misplaced = Vec::new();
+    let out = &mut out[..chunk.len()];
+    let mut count = 0;
     for (i, p) in chunk.iter().enumerate() {
         let q = prepare(p, &m);
-        let l = goes_left(&q, a, kv);
-        if l {
-            li.grow(&q);
-        } else {
-            ri.grow(&q);
-        }
-        if l != in_left {
-            misplaced.push(i as u32);
-        }
+        let below = _mm_cmplt_epi32(q.bin, kv);
+        // all lanes set when the primitive goes left (lane `a` of `below`, broadcast)
+        let left = _mm256_permutevar8x32_epi32(_mm256_castsi128_si256(below), axis);
+        let left = _mm256_castsi256_ps(left);
+        li.bounds = _mm256_min_ps(li.bounds, _mm256_blendv_ps(inf, q.bounds, left));
+        li.centre = _mm256_min_ps(li.centre, _mm256_blendv_ps(inf, q.centre, left));
+        ri.bounds = _mm256_min_ps(ri.bounds, _mm256_blendv_ps(q.bounds, inf, left));
+        ri.centre = _mm256_min_ps(ri.centre, _mm256_blendv_ps(q.centre, inf, left));
+        let goes_left = (_mm_movemask_ps(_mm_castsi128_ps(below)) >> a) & 1 != 0;
+        out[count] = i as u32;
+        count += (goes_left != in_left) as usize;
     }
-    (li.info(), ri.info(), misplaced)
+    (li.info(), ri.info(), count)
 }
 
 /// `area` of the box (`lo`, `-hi`) `b`, with the same f64 operations in the same order:
@@ -344,4 +296,54 @@ pub(super) fn best_binned_split_avx2(
         }
     }
     best
+}
+
+/// `stable_ranks_sse2`, two primitives `i`, `i + 1` at a time (one per 128-bit half), each
+/// comparison counted by subtracting its mask (-1) from an integer count.
+#[target_feature(enable = "avx2")]
+pub(super) fn stable_ranks_avx2(centres: &[f32x4; SMALL_SWEEP], n: usize) -> Ranks {
+    let mut rank = [[0i32; 4]; SMALL_SWEEP];
+    let c: [__m128; SMALL_SWEEP] = std::array::from_fn(|i| load(&centres[i]));
+    let n = n.min(SMALL_SWEEP);
+    let mut i = 0;
+    while i + 1 < n {
+        let pair = _mm256_set_m128(c[i + 1], c[i]);
+        let mut r = _mm256_setzero_si256();
+        // j before both: counted when not greater; j after both: when smaller
+        for cj in &c[..i] {
+            let cj = _mm256_set_m128(*cj, *cj);
+            r = _mm256_sub_epi32(
+                r,
+                _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LE_OQ>(cj, pair)),
+            );
+        }
+        for cj in &c[i + 2..n] {
+            let cj = _mm256_set_m128(*cj, *cj);
+            r = _mm256_sub_epi32(
+                r,
+                _mm256_castps_si256(_mm256_cmp_ps::<_CMP_LT_OQ>(cj, pair)),
+            );
+        }
+        // each against the other: i is before i + 1
+        let first = _mm_castps_si128(_mm_cmplt_ps(c[i + 1], c[i]));
+        let second = _mm_castps_si128(_mm_cmple_ps(c[i], c[i + 1]));
+        r = _mm256_sub_epi32(r, _mm256_set_m128i(second, first));
+        let (lo, hi) = (_mm256_castsi256_si128(r), _mm256_extracti128_si256::<1>(r));
+        // SAFETY: each store writes the 4 lanes of one rank
+        unsafe {
+            _mm_storeu_si128(rank[i].as_mut_ptr() as *mut __m128i, lo);
+            _mm_storeu_si128(rank[i + 1].as_mut_ptr() as *mut __m128i, hi);
+        }
+        i += 2;
+    }
+    if i < n {
+        // the last one, after all others
+        let mut r = _mm_setzero_si128();
+        for cj in &c[..i] {
+            r = _mm_sub_epi32(r, _mm_castps_si128(_mm_cmple_ps(*cj, c[i])));
+        }
+        // SAFETY: writes the 4 lanes of one rank
+        unsafe { _mm_storeu_si128(rank[i].as_mut_ptr() as *mut __m128i, r) };
+    }
+    rank
 }
