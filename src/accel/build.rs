@@ -1524,6 +1524,36 @@ mod tests {
         }
     }
 
+    /// The same tree, bit for bit, from the AVX2 passes and from the baseline passes (so
+    /// it does not depend on the CPU), with the parallel binning and partition in use.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_tree_does_not_depend_on_the_simd_passes() {
+        use std::sync::atomic::Ordering::Relaxed;
+        let (prims, ids) = prims_with_signed_zeros(3 * PAR_PARTITION);
+        let params = Params {
+            max_leaf: 4,
+            block: 4,
+            trav_cost: 1.0,
+            isect_cost: 1.0,
+        };
+        let build = || {
+            let (mut p, mut i) = (prims.clone(), ids.clone());
+            let mut leaves = Vec::new();
+            let (nodes, root) = build_wide(&mut p, &mut i, &params, |start, leaf| {
+                leaves.push((start, leaf.to_vec()));
+                LEAF_BIT | (leaves.len() - 1) as u32
+            });
+            (format!("{nodes:?}"), nodes.len(), root, bits(&p), i, leaves)
+        };
+        let fast = build();
+        simd::FORCE_BASELINE.store(true, Relaxed);
+        let base = build();
+        simd::FORCE_BASELINE.store(false, Relaxed);
+        assert!(fast.1 > prims.len() / 32, "{} nodes", fast.1);
+        assert_eq!(fast, base);
+    }
+
     #[test]
     fn prim_refs_are_those_of_a_sequential_filter_map() {
         let (prims, _) = random_prims(3 * PRIM_CHUNK + 77);

@@ -11,9 +11,18 @@ use wide::f32x4;
 
 use super::{Bins, BlocksOf, Info, MAX_BINS, Mapping, PrimRef, Ranks, SMALL_SWEEP};
 
+/// Set by tests to run the baseline passes on an AVX2 machine.
+#[cfg(test)]
+pub(super) static FORCE_BASELINE: std::sync::atomic::AtomicBool =
+    std::sync::atomic::AtomicBool::new(false);
+
 /// Whether the AVX2 passes run (checked once).
 #[inline(always)]
 pub(super) fn has_avx2() -> bool {
+    #[cfg(test)]
+    if FORCE_BASELINE.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
     static AVX2: OnceLock<bool> = OnceLock::new();
     *AVX2.get_or_init(|| std::arch::is_x86_feature_detected!("avx2"))
 }
