@@ -372,6 +372,22 @@ impl Isa for Avx512 {
     }
 }
 
+/// `std::ops::$tr` for the 8-lane AVX wrapper `$ty` (of the `avx2` and `avx512` modules below)
+/// from the AVX intrinsic `$f`. Each wrapper's comment says why its `unsafe` is sound.
+#[cfg(target_arch = "x86_64")]
+macro_rules! m256_op {
+    ($ty:ident, $tr:ident, $m:ident, $f:ident) => {
+        impl std::ops::$tr for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $m(self, o: $ty) -> $ty {
+                // SAFETY: see the type's comment.
+                $ty(unsafe { $f(self.0, o.0) })
+            }
+        }
+    };
+}
+
 /// AVX versions of the kernels of `node.rs` and `triangle.rs`, operation for operation
 /// (same order, same operands: `max(a, b)` here is `a.fast_max(b)` there).
 #[cfg(target_arch = "x86_64")]
@@ -525,25 +541,12 @@ mod avx2 {
     #[derive(Clone, Copy)]
     struct M256(__m256);
 
-    /// `std::ops` for [`M256`] from the AVX intrinsic `$f`.
-    macro_rules! m256_op {
-        ($tr:ident, $m:ident, $f:ident) => {
-            impl std::ops::$tr for M256 {
-                type Output = M256;
-                #[inline(always)]
-                fn $m(self, o: M256) -> M256 {
-                    // SAFETY: see the type's comment.
-                    M256(unsafe { $f(self.0, o.0) })
-                }
-            }
-        };
-    }
-    m256_op!(Add, add, _mm256_add_ps);
-    m256_op!(Sub, sub, _mm256_sub_ps);
-    m256_op!(Mul, mul, _mm256_mul_ps);
-    m256_op!(Div, div, _mm256_div_ps);
-    m256_op!(BitAnd, bitand, _mm256_and_ps);
-    m256_op!(BitOr, bitor, _mm256_or_ps);
+    m256_op!(M256, Add, add, _mm256_add_ps);
+    m256_op!(M256, Sub, sub, _mm256_sub_ps);
+    m256_op!(M256, Mul, mul, _mm256_mul_ps);
+    m256_op!(M256, Div, div, _mm256_div_ps);
+    m256_op!(M256, BitAnd, bitand, _mm256_and_ps);
+    m256_op!(M256, BitOr, bitor, _mm256_or_ps);
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
     impl Lanes for M256 {
@@ -653,23 +656,10 @@ mod avx512 {
     #[derive(Clone, Copy)]
     struct M256k(__m256);
 
-    /// `std::ops` for [`M256k`] from the AVX intrinsic `$f`.
-    macro_rules! m256k_op {
-        ($tr:ident, $m:ident, $f:ident) => {
-            impl std::ops::$tr for M256k {
-                type Output = M256k;
-                #[inline(always)]
-                fn $m(self, o: M256k) -> M256k {
-                    // SAFETY: see the type's comment.
-                    M256k(unsafe { $f(self.0, o.0) })
-                }
-            }
-        };
-    }
-    m256k_op!(Add, add, _mm256_add_ps);
-    m256k_op!(Sub, sub, _mm256_sub_ps);
-    m256k_op!(Mul, mul, _mm256_mul_ps);
-    m256k_op!(Div, div, _mm256_div_ps);
+    m256_op!(M256k, Add, add, _mm256_add_ps);
+    m256_op!(M256k, Sub, sub, _mm256_sub_ps);
+    m256_op!(M256k, Mul, mul, _mm256_mul_ps);
+    m256_op!(M256k, Div, div, _mm256_div_ps);
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
     impl Lanes for M256k {
