@@ -340,29 +340,26 @@ pub(crate) struct Avx512;
 
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx512 {
+    // the box tests are the AVX2 ones (see the type's comment)
     #[inline(always)]
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        // SAFETY: see the type's comment (AVX-512, so AVX2, is present whenever this runs).
-        unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
+        Avx2::node_hit::<OCT>(nr, n, cull)
     }
     #[inline(always)]
     fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
-        // SAFETY: as above.
-        unsafe { avx2::node_hit_span::<OCT>(nr, n, cull) }
+        Avx2::node_hit_span::<OCT>(nr, n, cull)
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        // SAFETY: as above.
-        unsafe { avx2::frustum_hit(fr, n, cull) }
+        Avx2::frustum_hit(fr, n, cull)
     }
     #[inline(always)]
     fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        // SAFETY: as above.
-        unsafe { avx2::frustum_hit_span(fr, n, cull) }
+        Avx2::frustum_hit_span(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
-        // SAFETY: as above.
+        // SAFETY: see the type's comment (AVX-512 is present whenever this runs).
         unsafe { avx512::lanes_hit(r8, n, i, cull) }
     }
     #[inline(always)]

@@ -484,6 +484,14 @@ fn lane_traverse<I: Isa, const ORDERED: bool, L: FnMut(u32, u32, &mut [f32; PACK
     );
 }
 
+/// The lanes whose culling distance is `-inf`: finished (one SIMD compare).
+#[inline(always)]
+fn finished_lanes(cull: &[f32; PACKET_LANES]) -> u32 {
+    f32x8::from(*cull)
+        .simd_eq(f32x8::splat(f32::NEG_INFINITY))
+        .to_bitmask()
+}
+
 /// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
 /// have all bits flipped, the others the sign bit (branch-free).
 #[inline(always)]
@@ -566,8 +574,7 @@ pub(crate) fn traverse_packet_with<
         loop {
             if cur & LEAF_BIT != 0 {
                 leaf(cur, cur_lanes & alive, cull);
-                let finished = f32x8::from(*cull).simd_eq(f32x8::splat(f32::NEG_INFINITY));
-                alive &= !finished.to_bitmask();
+                alive &= !finished_lanes(cull);
                 if alive == 0 {
                     return;
                 }
@@ -581,9 +588,7 @@ pub(crate) fn traverse_packet_with<
                         let lm = lm & alive & reach;
                         if lm != 0 {
                             single_lanes::<I, LEAVES_FIRST, L>(nodes, r, pr, lm, cull, &mut leaf);
-                            let finished =
-                                f32x8::from(*cull).simd_eq(f32x8::splat(f32::NEG_INFINITY));
-                            alive &= !finished.to_bitmask();
+                            alive &= !finished_lanes(cull);
                             if alive == 0 {
                                 return;
                             }
