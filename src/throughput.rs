@@ -378,33 +378,77 @@ fn trace_pass(
                     }
                 }
                 BenchMode::Packet8 | BenchMode::Occluded8 => {
+                    // the rays of `Ray::new(org, dir)` in SoA: origin `org`, `(0, +inf)`
+                    let blank = RayPacket {
+                        origin: org.to_array().map(|c| [c; PACKET_LANES]),
+                        ..RayPacket::default()
+                    };
                     let mut y = y0;
                     while y < y1 {
                         let mut x = x0;
                         while x < x1 {
-                            let mut rp = RayPacket::default();
-                            for l in 0..PACKET_LANES {
-                                let (px, py) = (x + l as u32 % 4, y + l as u32 / 4);
-                                if px < x1 && py < y1 {
-                                    rp.set(l, &Ray::new(org, dir(px, py)));
+                            let mut rp = blank;
+                            // a whole 4x2 block (all but a cut tile's edge): its two rows
+                            // of directions are 4 consecutive entries each, written without
+                            // a test per lane
+                            let whole = x + 4 <= x1 && y + 2 <= y1;
+                            if whole {
+                                for r in 0..2 {
+                                    let at = if tiled {
+                                        i * ts + local(x, y + r)
+                                    } else {
+                                        ((y + r) * w + x) as usize
+                                    };
+                                    for (c, d) in dirs[at..at + 4].iter().enumerate() {
+                                        for a in 0..3 {
+                                            rp.dir[a][4 * r as usize + c] = d[a];
+                                        }
+                                    }
+                                }
+                                rp.active = 0xff;
+                            } else {
+                                for l in 0..PACKET_LANES {
+                                    let (px, py) = (x + l as u32 % 4, y + l as u32 / 4);
+                                    if px < x1 && py < y1 {
+                                        rp.set(l, &Ray::new(org, dir(px, py)));
+                                    }
                                 }
                             }
                             if mode == BenchMode::Packet8 {
                                 let mut hp = HitPacket::default();
                                 bvh.intersect_packet(&rp, &mut hp);
-                                for l in 0..PACKET_LANES {
-                                    if rp.active & (1 << l) != 0 {
-                                        let k = local(x + l as u32 % 4, y + l as u32 / 4);
-                                        tt[k] = hp.t[l];
-                                        tp[k] = hp.prim[l];
+                                if whole {
+                                    for r in 0..2 {
+                                        let k = local(x, y + r);
+                                        let lanes = 4 * r as usize..4 * r as usize + 4;
+                                        tt[k..k + 4].copy_from_slice(&hp.t[lanes.clone()]);
+                                        tp[k..k + 4].copy_from_slice(&hp.prim[lanes]);
+                                    }
+                                } else {
+                                    for l in 0..PACKET_LANES {
+                                        if rp.active & (1 << l) != 0 {
+                                            let k = local(x + l as u32 % 4, y + l as u32 / 4);
+                                            tt[k] = hp.t[l];
+                                            tp[k] = hp.prim[l];
+                                        }
                                     }
                                 }
                             } else {
                                 let occ = bvh.occluded_packet(&rp);
-                                for l in 0..PACKET_LANES {
-                                    if rp.active & (1 << l) != 0 {
-                                        let k = local(x + l as u32 % 4, y + l as u32 / 4);
-                                        tp[k] = if occ & (1 << l) != 0 { 0 } else { u32::MAX };
+                                let mark =
+                                    |l: usize| if occ & (1 << l) != 0 { 0 } else { u32::MAX };
+                                if whole {
+                                    for r in 0..2 {
+                                        let k = local(x, y + r);
+                                        for (c, p) in tp[k..k + 4].iter_mut().enumerate() {
+                                            *p = mark(4 * r as usize + c);
+                                        }
+                                    }
+                                } else {
+                                    for l in 0..PACKET_LANES {
+                                        if rp.active & (1 << l) != 0 {
+                                            tp[local(x + l as u32 % 4, y + l as u32 / 4)] = mark(l);
+                                        }
                                     }
                                 }
                             }

@@ -201,8 +201,8 @@ impl Bvh {
             return;
         }
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
-        for (group, o) in octant_groups(rays, active) {
-            let pr = PacketRays::new(rays, group, o);
+        for (group, o) in octant_groups::<I>(rays, active) {
+            let pr = PacketRays::new_with::<I>(rays, group, o);
             traverse_packet_with::<I, true, false, _>(
                 &self.nodes,
                 self.root,

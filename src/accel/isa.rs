@@ -21,6 +21,7 @@ use std::sync::OnceLock;
 use wide::{f32x4, f32x8};
 
 use super::node::{Frustum, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::traverse::lane_mask;
 use super::triangle::{WoopRay8, woop8};
 
 /// A set of traversal kernels. [`Kernel::detected`] is the fastest the CPU supports.
@@ -140,6 +141,157 @@ pub(crate) unsafe fn run_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
 
+/// [`Isa::outlined`] of the baseline kernels: `f` in a function of its own.
+#[inline(never)]
+fn outlined_plain<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// [`Isa::outlined`] of [`Avx2`]: `f` in a function of its own compiled for AVX2.
+///
+/// # Safety
+/// The CPU must support [`Kernel::Avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline(never)]
+unsafe fn outlined_avx2<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// [`Isa::outlined`] of [`Avx512`] (as [`outlined_avx2`]).
+///
+/// # Safety
+/// The CPU must support [`Kernel::Avx512`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+#[inline(never)]
+unsafe fn outlined_avx512<R>(f: impl FnOnce() -> R) -> R {
+    f()
+}
+
+/// 8 f32 lanes for the per-packet setup ([`Isa::V8`]). Every implementation performs the
+/// same IEEE operations (`min`/`max` are SSE's `minps`/`maxps`: the second operand when
+/// either is NaN), and compares give lane bit masks (bit `l` = lane `l`).
+pub(crate) trait Vec8:
+    Copy
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+{
+    fn splat(x: f32) -> Self;
+    fn load(a: &[f32; 8]) -> Self;
+    fn store(self) -> [f32; 8];
+    /// As `wide::f32x8` (for the structures that keep lanes).
+    #[inline(always)]
+    fn wide(self) -> f32x8 {
+        f32x8::from(self.store())
+    }
+    fn abs(self) -> Self;
+    fn eq(self, o: Self) -> u32;
+    fn ge(self, o: Self) -> u32;
+    fn gt(self, o: Self) -> u32;
+    fn lt(self, o: Self) -> u32;
+    /// Lanes neither infinite nor NaN.
+    fn finite(self) -> u32;
+    /// Lanes with the sign bit set (`-0.0` included).
+    fn sign_bits(self) -> u32;
+    /// The lanes of `bits` from `self`, the others from `o`.
+    fn select(self, o: Self, bits: u32) -> Self;
+    /// Horizontal minimum: the two halves, then [`reduce4`]'s two shuffled steps.
+    fn hmin(self) -> f32;
+    /// Horizontal maximum (as [`Vec8::hmin`]).
+    fn hmax(self) -> f32;
+}
+
+impl Vec8 for f32x8 {
+    #[inline(always)]
+    fn splat(x: f32) -> Self {
+        f32x8::splat(x)
+    }
+    #[inline(always)]
+    fn load(a: &[f32; 8]) -> Self {
+        f32x8::from(*a)
+    }
+    #[inline(always)]
+    fn store(self) -> [f32; 8] {
+        self.to_array()
+    }
+    #[inline(always)]
+    fn wide(self) -> f32x8 {
+        self
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f32x8::abs(self)
+    }
+    #[inline(always)]
+    fn eq(self, o: Self) -> u32 {
+        self.simd_eq(o).to_bitmask()
+    }
+    #[inline(always)]
+    fn ge(self, o: Self) -> u32 {
+        self.simd_ge(o).to_bitmask()
+    }
+    #[inline(always)]
+    fn gt(self, o: Self) -> u32 {
+        self.simd_gt(o).to_bitmask()
+    }
+    #[inline(always)]
+    fn lt(self, o: Self) -> u32 {
+        self.simd_lt(o).to_bitmask()
+    }
+    #[inline(always)]
+    fn finite(self) -> u32 {
+        self.is_finite().to_bitmask()
+    }
+    #[inline(always)]
+    fn sign_bits(self) -> u32 {
+        self.to_bitmask()
+    }
+    #[inline(always)]
+    fn select(self, o: Self, bits: u32) -> Self {
+        lane_mask(bits).select(self, o)
+    }
+    #[inline(always)]
+    fn hmin(self) -> f32 {
+        let a = self.to_array();
+        let m =
+            f32x4::from([a[0], a[1], a[2], a[3]]).fast_min(f32x4::from([a[4], a[5], a[6], a[7]]));
+        reduce4(m, |x, y| x.fast_min(y))
+    }
+    #[inline(always)]
+    fn hmax(self) -> f32 {
+        let a = self.to_array();
+        let m =
+            f32x4::from([a[0], a[1], a[2], a[3]]).fast_max(f32x4::from([a[4], a[5], a[6], a[7]]));
+        reduce4(m, |x, y| x.fast_max(y))
+    }
+}
+
+/// `op` over the 4 lanes of `m` in two shuffled steps (SSE shuffles in registers; the
+/// array round trip of the portable form cost ~15 instructions per reduction).
+#[inline(always)]
+pub(crate) fn reduce4(m: f32x4, op: impl Fn(f32x4, f32x4) -> f32x4) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{__m128, _mm_movehl_ps, _mm_shuffle_ps};
+        let v: __m128 = m.into();
+        // SAFETY: SSE is part of the x86_64 baseline.
+        let hi = f32x4::from(unsafe { _mm_movehl_ps(v, v) });
+        let m2: __m128 = op(m, hi).into();
+        let odd = f32x4::from(unsafe { _mm_shuffle_ps::<0b01>(m2, m2) });
+        op(f32x4::from(m2), odd).as_array()[0]
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let a = m.to_array();
+        let x = op(f32x4::splat(a[0]), f32x4::splat(a[1]));
+        let y = op(f32x4::splat(a[2]), f32x4::splat(a[3]));
+        op(x, y).as_array()[0]
+    }
+}
+
 /// `dispatch!(kernel, I => body)`: evaluates `body` (generic over the [`Isa`] named `I`) with
 /// the kernels of `kernel`, compiled for its instruction set. `kernel` must be supported by
 /// this CPU (a structure's kernel only ever is, see `set_kernel`).
@@ -179,6 +331,13 @@ pub(crate) use dispatch;
 
 /// The hot 8-wide operations of the traversal loops.
 pub(crate) trait Isa {
+    /// 8 f32 lanes in this instruction set's registers (one 256-bit register for AVX2 and
+    /// AVX-512, two SSE halves for the baseline), for the per-packet setup.
+    type V8: Vec8;
+    /// Runs `f` in a function of its own, compiled for this instruction set: for rarely
+    /// taken work inside a hot loop (the per-lane fall-back of the packet traversal), which
+    /// inlined would enlarge the loop's stack frame and spill its registers.
+    fn outlined<R>(f: impl FnOnce() -> R) -> R;
     /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
     /// planes fixed for octant `OCT`: the hit mask and the entry distances.
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
@@ -202,6 +361,11 @@ pub(crate) type Span = ([f32; WIDTH], [f32; WIDTH]);
 pub(crate) struct Sse2;
 
 impl Isa for Sse2 {
+    type V8 = f32x8;
+    #[inline(always)]
+    fn outlined<R>(f: impl FnOnce() -> R) -> R {
+        outlined_plain(f)
+    }
     #[inline(always)]
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         let (mask, t) = nr.hit_oct::<OCT>(n, cull);
@@ -252,6 +416,11 @@ impl Counting {
 }
 
 impl Isa for Counting {
+    type V8 = f32x8;
+    #[inline(always)]
+    fn outlined<R>(f: impl FnOnce() -> R) -> R {
+        outlined_plain(f)
+    }
     #[inline(always)]
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Self::count();
@@ -289,6 +458,12 @@ pub(crate) struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx2 {
+    type V8 = avx2::V256;
+    #[inline(always)]
+    fn outlined<R>(f: impl FnOnce() -> R) -> R {
+        // SAFETY: see the type's comment (AVX2 is present whenever this runs).
+        unsafe { outlined_avx2(f) }
+    }
     #[inline(always)]
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: see the type's comment (AVX2 is present whenever this runs).
@@ -340,6 +515,13 @@ pub(crate) struct Avx512;
 
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx512 {
+    // AVX-512 compiles the AVX2 lanes' compares into mask registers itself
+    type V8 = avx2::V256;
+    #[inline(always)]
+    fn outlined<R>(f: impl FnOnce() -> R) -> R {
+        // SAFETY: see the type's comment (AVX-512 is present whenever this runs).
+        unsafe { outlined_avx512(f) }
+    }
     // the box tests are the AVX2 ones (see the type's comment)
     #[inline(always)]
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -580,6 +762,106 @@ mod avx2 {
         #[inline(always)]
         fn bits(m: Self) -> u32 {
             unsafe { _mm256_movemask_ps(m.0) as u32 }
+        }
+    }
+
+    /// 8 AVX lanes for the per-packet setup ([`super::Vec8`]) of the AVX2 and AVX-512
+    /// kernels: their types are only used inside functions compiled for those, which only
+    /// run where AVX2 is present.
+    #[derive(Clone, Copy)]
+    pub struct V256(__m256);
+
+    m256_op!(V256, Add, add, _mm256_add_ps);
+    m256_op!(V256, Sub, sub, _mm256_sub_ps);
+    m256_op!(V256, Mul, mul, _mm256_mul_ps);
+    m256_op!(V256, Div, div, _mm256_div_ps);
+
+    impl V256 {
+        #[inline(always)]
+        fn bits<const P: i32>(self, o: Self) -> u32 {
+            // SAFETY: see the type's comment.
+            unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<P>(self.0, o.0)) as u32 }
+        }
+        /// `op` over the two 128-bit halves, then [`super::reduce4`]'s steps.
+        #[inline(always)]
+        fn reduce(self, op: impl Fn(__m128, __m128) -> __m128) -> f32 {
+            // SAFETY: see the type's comment.
+            unsafe {
+                let m = op(
+                    _mm256_castps256_ps128(self.0),
+                    _mm256_extractf128_ps::<1>(self.0),
+                );
+                let m2 = op(m, _mm_movehl_ps(m, m));
+                _mm_cvtss_f32(op(m2, _mm_shuffle_ps::<0b01>(m2, m2)))
+            }
+        }
+    }
+
+    // SAFETY (every `unsafe` block of this impl): see the type's comment.
+    impl super::Vec8 for V256 {
+        #[inline(always)]
+        fn splat(x: f32) -> Self {
+            V256(unsafe { _mm256_set1_ps(x) })
+        }
+        #[inline(always)]
+        fn load(a: &[f32; 8]) -> Self {
+            V256(unsafe { ld(a) })
+        }
+        #[inline(always)]
+        fn store(self) -> [f32; 8] {
+            unsafe { store(self.0) }
+        }
+        #[inline(always)]
+        fn abs(self) -> Self {
+            V256(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
+        }
+        #[inline(always)]
+        fn eq(self, o: Self) -> u32 {
+            self.bits::<_CMP_EQ_OQ>(o)
+        }
+        #[inline(always)]
+        fn ge(self, o: Self) -> u32 {
+            self.bits::<_CMP_GE_OS>(o)
+        }
+        #[inline(always)]
+        fn gt(self, o: Self) -> u32 {
+            self.bits::<_CMP_GT_OS>(o)
+        }
+        #[inline(always)]
+        fn lt(self, o: Self) -> u32 {
+            self.bits::<_CMP_LT_OS>(o)
+        }
+        #[inline(always)]
+        fn finite(self) -> u32 {
+            // |x| < inf: false for infinities and NaN
+            self.abs().bits::<_CMP_LT_OQ>(Self::splat(f32::INFINITY))
+        }
+        #[inline(always)]
+        fn sign_bits(self) -> u32 {
+            unsafe { _mm256_movemask_ps(self.0) as u32 }
+        }
+        #[inline(always)]
+        fn select(self, o: Self, bits: u32) -> Self {
+            unsafe {
+                let bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+                let b = _mm256_and_si256(_mm256_set1_epi32(bits as i32), bit);
+                let off = _mm256_cmpeq_epi32(b, _mm256_setzero_si256());
+                V256(_mm256_blendv_ps(self.0, o.0, _mm256_castsi256_ps(off)))
+            }
+        }
+        #[inline(always)]
+        fn hmin(self) -> f32 {
+            self.reduce(
+                #[inline(always)]
+                |a, b| unsafe { _mm_min_ps(a, b) },
+            )
+        }
+        #[inline(always)]
+        fn hmax(self) -> f32 {
+            self.reduce(
+                #[inline(always)]
+                |a, b| unsafe { _mm_max_ps(a, b) },
+            )
         }
     }
 

@@ -10,7 +10,7 @@ use std::mem::MaybeUninit;
 use wide::{f32x4, f32x8};
 
 use super::build::STACK_SIZE;
-use super::isa::{Isa, Sse2};
+use super::isa::{Isa, Sse2, Vec8};
 use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH};
 use super::{PACKET_LANES, RayPacket};
 
@@ -256,45 +256,6 @@ pub(crate) fn lane_mask(m: u32) -> f32x8 {
     }))
 }
 
-/// Horizontal minimum (no NaN in the input).
-#[inline(always)]
-fn hmin(v: f32x8) -> f32 {
-    let a = v.to_array();
-    let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_min(f32x4::from([a[4], a[5], a[6], a[7]]));
-    reduce4(m, |x, y| x.fast_min(y))
-}
-
-/// Horizontal maximum (no NaN in the input).
-#[inline(always)]
-fn hmax(v: f32x8) -> f32 {
-    let a = v.to_array();
-    let m = f32x4::from([a[0], a[1], a[2], a[3]]).fast_max(f32x4::from([a[4], a[5], a[6], a[7]]));
-    reduce4(m, |x, y| x.fast_max(y))
-}
-
-/// `op` over the 4 lanes of `m` in two shuffled steps (SSE shuffles in registers; the
-/// array round trip of the portable form cost ~15 instructions per reduction).
-#[inline(always)]
-fn reduce4(m: f32x4, op: impl Fn(f32x4, f32x4) -> f32x4) -> f32 {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{__m128, _mm_movehl_ps, _mm_shuffle_ps};
-        let v: __m128 = m.into();
-        // SAFETY: SSE is part of the x86_64 baseline.
-        let hi = f32x4::from(unsafe { _mm_movehl_ps(v, v) });
-        let m2: __m128 = op(m, hi).into();
-        let odd = f32x4::from(unsafe { _mm_shuffle_ps::<0b01>(m2, m2) });
-        op(f32x4::from(m2), odd).as_array()[0]
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        let a = m.to_array();
-        let x = op(f32x4::splat(a[0]), f32x4::splat(a[1]));
-        let y = op(f32x4::splat(a[2]), f32x4::splat(a[3]));
-        op(x, y).as_array()[0]
-    }
-}
-
 /// The lanes of a packet grouped by direction octant: yields `(lanes, octant)` with
 /// octant bit `a` set for a negative `dir[a]` (sign bit, so `-0.0` is negative).
 pub(crate) struct OctantGroups {
@@ -302,11 +263,15 @@ pub(crate) struct OctantGroups {
     todo: u32,
 }
 
-/// Groups the `active` lanes of `rays` by octant.
+/// Groups the `active` lanes of `rays` by octant (sign bits read with the lanes of `I`).
 #[inline(always)]
-pub(crate) fn octant_groups(rays: &RayPacket, active: u32) -> OctantGroups {
+pub(crate) fn octant_groups<I: Isa>(rays: &RayPacket, active: u32) -> OctantGroups {
     OctantGroups {
-        neg: rays.dir.map(|d| f32x8::from(d).to_bitmask()),
+        neg: [
+            I::V8::load(&rays.dir[0]).sign_bits(),
+            I::V8::load(&rays.dir[1]).sign_bits(),
+            I::V8::load(&rays.dir[2]).sign_bits(),
+        ],
         todo: active,
     }
 }
@@ -337,10 +302,41 @@ impl Iterator for OctantGroups {
 /// `1 - cos^2` around 1e-6).
 const COHERENT_COS2: f32 = 0.996;
 
+/// The three axes' lanes as `V`.
+#[inline(always)]
+fn load3<V: Vec8>(a: &[[f32; PACKET_LANES]; 3]) -> [V; 3] {
+    [V::load(&a[0]), V::load(&a[1]), V::load(&a[2])]
+}
+
+/// The three axes' lanes as `wide::f32x8`.
+#[inline(always)]
+fn wide3<V: Vec8>(v: [V; 3]) -> [f32x8; 3] {
+    [v[0].wide(), v[1].wide(), v[2].wide()]
+}
+
+/// `v` with the lanes outside `lanes` set to lane `f`'s value (so that reductions run over
+/// full vectors; rare: camera packets are full).
+#[inline(always)]
+fn fill_lanes<V: Vec8>(v: V, lanes: u32, f: usize) -> V {
+    let mut a = v.store();
+    for l in 0..PACKET_LANES {
+        if lanes & (1 << l) == 0 {
+            a[l] = a[f];
+        }
+    }
+    V::load(&a)
+}
+
 impl PacketRays {
     /// Prepares lanes `lanes` (all of octant `oct`).
     #[inline(always)]
     pub fn new(rays: &RayPacket, lanes: u32, oct: u8) -> Self {
+        Self::new_with::<Sse2>(rays, lanes, oct)
+    }
+
+    /// [`PacketRays::new`] computed in the lanes of `I` (same operations, same values).
+    #[inline(always)]
+    pub fn new_with<I: Isa>(rays: &RayPacket, lanes: u32, oct: u8) -> Self {
         let mut near = [0; 3];
         let mut far = [0; 3];
         for a in 0..3 {
@@ -348,75 +344,83 @@ impl PacketRays {
             near[a] = if neg { 3 + a } else { a };
             far[a] = if neg { a } else { 3 + a };
         }
-        let one = f32x8::splat(1.0);
-        let dir = rays.dir.map(f32x8::from);
-        let inv = dir.map(|d| one / d);
-        let inv_far = inv.map(|i| i * f32x8::splat(FAR_SCALE));
+        // (no closures and no `array::map` on the lanes of `I`: a part left out of line
+        // would be compiled for the baseline target)
+        let splat = I::V8::splat;
+        let dir = load3::<I::V8>(&rays.dir);
+        let o = load3::<I::V8>(&rays.origin);
+        let one = splat(1.0);
+        let inv = [one / dir[0], one / dir[1], one / dir[2]];
+        let far_scale = splat(FAR_SCALE);
+        let inv_far = [inv[0] * far_scale, inv[1] * far_scale, inv[2] * far_scale];
         let r8 = NodeRay8 {
             o: rays.origin.map(f32x8::from),
-            inv,
-            inv_far,
+            inv: wide3(inv),
+            inv_far: wide3(inv_far),
             near,
             far,
             tmin: f32x8::from(rays.t_min),
         };
-        let mut ok = lanes.count_ones() > SWITCH_LANES;
-        // inactive lanes take the values of the first active one, so that the
-        // reductions below run over full vectors (nothing to fill in a full packet)
+        // The tests run over all 8 lanes and count for `lanes` only: an inactive lane's
+        // result is ignored (an earlier form copied the first active lane into the
+        // inactive ones, which gives the same outcome).
         let f = lanes.trailing_zeros() as usize;
-        let full = lanes == (1 << PACKET_LANES) - 1;
-        let act = if full { f32x8::ZERO } else { lane_mask(lanes) };
-        let fill = |v: f32x8| {
-            if full {
-                v
-            } else {
-                act.select(v, f32x8::splat(v.as_array()[f]))
-            }
-        };
-        let d = dir.map(fill);
+        let all = |bits: u32| (bits | !lanes) & 0xff == 0xff;
         // coherence: cos^2 of the angle to the first lane, without square roots
-        let d0 = d.map(|v| f32x8::splat(v.as_array()[f]));
-        let dot = d[0] * d0[0] + d[1] * d0[1] + d[2] * d0[2];
-        let ll = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+        let d0 = [
+            splat(rays.dir[0][f]),
+            splat(rays.dir[1][f]),
+            splat(rays.dir[2][f]),
+        ];
+        let dot = dir[0] * d0[0] + dir[1] * d0[1] + dir[2] * d0[2];
+        let ll = dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2];
         let l0 = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
-        let coherent =
-            (dot * dot).simd_ge(ll * l0 * f32x8::splat(COHERENT_COS2)) & dot.simd_gt(f32x8::ZERO);
-        let o = r8.o.map(fill);
-        let i = inv.map(fill);
-        let mut good = coherent;
+        let mut good = (dot * dot).ge(ll * l0 * splat(COHERENT_COS2)) & dot.gt(splat(0.0));
         // one origin for all lanes (camera packets): its bounds are the origin itself
-        let mut same_origin = f32x8::splat(f32::from_bits(u32::MAX));
+        let mut same_origin = 0xff;
         for a in 0..3 {
-            good = good & o[a].is_finite() & i[a].is_finite() & !i[a].simd_eq(f32x8::ZERO);
-            same_origin &= o[a].simd_eq(f32x8::splat(o[a].as_array()[f]));
+            good &= o[a].finite() & inv[a].finite() & !inv[a].eq(splat(0.0));
+            same_origin &= o[a].eq(splat(rays.origin[a][f]));
         }
-        let same_origin = same_origin.to_bitmask() == 0xff;
-        let tm = fill(r8.tmin);
-        let tmin = if tm.simd_eq(f32x8::splat(tm.as_array()[f])).to_bitmask() == 0xff {
-            tm.as_array()[f]
+        let same_origin = all(same_origin);
+        // the reductions run over full vectors: inactive lanes take lane `f`'s values
+        let full = lanes == (1 << PACKET_LANES) - 1;
+        let tm = I::V8::load(&rays.t_min);
+        let tmin = if all(tm.eq(splat(rays.t_min[f]))) {
+            rays.t_min[f]
         } else {
-            hmin(tm)
+            fill_lanes(tm, lanes, f).hmin()
         };
-        ok &= good.to_bitmask() == 0xff && !tmin.is_nan();
-        let frustum = ok.then(|| {
+        let ok = lanes.count_ones() > SWITCH_LANES && all(good) && !tmin.is_nan();
+        let frustum = if ok {
             let mut o_near = [f32x4::ZERO; 3];
             let mut o_far = [f32x4::ZERO; 3];
             let mut imin = [f32x4::ZERO; 3];
             let mut imax = [f32x4::ZERO; 3];
             for a in 0..3 {
                 let (omin, omax) = if same_origin {
-                    let v = o[a].as_array()[f];
+                    let v = rays.origin[a][f];
                     (v, v)
                 } else {
-                    (hmin(o[a]), hmax(o[a]))
+                    let v = if full {
+                        o[a]
+                    } else {
+                        fill_lanes(o[a], lanes, f)
+                    };
+                    (v.hmin(), v.hmax())
                 };
                 let neg = oct & (1 << a) != 0;
                 o_near[a] = f32x4::splat(if neg { omin } else { omax });
                 o_far[a] = f32x4::splat(if neg { omax } else { omin });
-                imin[a] = f32x4::splat(hmin(i[a]));
-                imax[a] = f32x4::splat(hmax(i[a]));
+                let i = if full {
+                    inv[a]
+                } else {
+                    fill_lanes(inv[a], lanes, f)
+                };
+                imin[a] = f32x4::splat(i.hmin());
+                imax[a] = f32x4::splat(i.hmax());
             }
-            Frustum {
+            Some(Frustum {
                 near,
                 far,
                 o_near,
@@ -424,8 +428,10 @@ impl PacketRays {
                 imin,
                 imax,
                 tmin: f32x4::splat(tmin),
-            }
-        });
+            })
+        } else {
+            None
+        };
         PacketRays { r8, frustum }
     }
 }
@@ -454,6 +460,28 @@ fn single_lanes<I: Isa, const ANY_HIT: bool, L: FnMut(u32, u32, &mut [f32; PACKE
         }
         cull[l] = c;
     }
+}
+
+/// [`single_lanes`] in a function of its own compiled for `I` (see [`Isa::outlined`]): the
+/// packet loops that fall back to it keep a small stack frame. One copy per query, shared
+/// by its call sites.
+#[inline(always)]
+fn single_lanes_outlined<
+    I: Isa,
+    const ANY_HIT: bool,
+    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
+>(
+    nodes: &[Node],
+    start: u32,
+    pr: &PacketRays,
+    lanes: u32,
+    cull: &mut [f32; PACKET_LANES],
+    leaf: &mut L,
+) {
+    I::outlined(
+        #[inline(always)]
+        || single_lanes::<I, ANY_HIT, L>(nodes, start, pr, lanes, cull, leaf),
+    )
 }
 
 /// Single-ray traversal of lane `l` for [`single_lanes`] (`c` is the lane's culling distance).
@@ -486,10 +514,20 @@ fn lane_traverse<I: Isa, const ORDERED: bool, L: FnMut(u32, u32, &mut [f32; PACK
 
 /// The lanes whose culling distance is `-inf`: finished (one SIMD compare).
 #[inline(always)]
-fn finished_lanes(cull: &[f32; PACKET_LANES]) -> u32 {
-    f32x8::from(*cull)
-        .simd_eq(f32x8::splat(f32::NEG_INFINITY))
-        .to_bitmask()
+fn finished_lanes<I: Isa>(cull: &[f32; PACKET_LANES]) -> u32 {
+    I::V8::load(cull).eq(I::V8::splat(f32::NEG_INFINITY))
+}
+
+/// The culling distances of `lanes` (the others `-inf`) and their maximum.
+#[inline(always)]
+fn masked_culls<I: Isa>(cull: &[f32; PACKET_LANES], lanes: u32) -> (I::V8, f32) {
+    let c = I::V8::load(cull);
+    let c = if lanes == (1 << PACKET_LANES) - 1 {
+        c
+    } else {
+        c.select(I::V8::splat(f32::NEG_INFINITY), lanes)
+    };
+    (c, c.hmax())
 }
 
 /// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
@@ -550,22 +588,14 @@ pub(crate) fn traverse_packet_with<
         return;
     }
     let Some(fr) = &pr.frustum else {
-        single_lanes::<I, LEAVES_FIRST, L>(nodes, root, pr, lanes, cull, &mut leaf);
+        single_lanes_outlined::<I, LEAVES_FIRST, L>(nodes, root, pr, lanes, cull, &mut leaf);
         return;
     };
     let mut alive = lanes;
     // culling distances of the live lanes and their maximum: a finished lane of the group is
     // -inf already, so only the lanes outside the group are masked
-    let group = (lanes != (1 << PACKET_LANES) - 1).then(|| lane_mask(lanes));
-    let masked = |cull: &[f32; PACKET_LANES]| {
-        let c = f32x8::from(*cull);
-        let c = match group {
-            Some(g) => g.select(c, f32x8::splat(f32::NEG_INFINITY)),
-            None => c,
-        };
-        (c, hmax(c))
-    };
-    let (mut cull8, mut cmax) = masked(cull);
+    let masked = masked_culls::<I>;
+    let (mut cull8, mut cmax) = masked(cull, lanes);
     let mut stack: Stack<(u32, f32, u32), STACK_SIZE> = Stack::new();
     let mut cur = root;
     let mut cur_lanes = lanes;
@@ -574,21 +604,23 @@ pub(crate) fn traverse_packet_with<
         loop {
             if cur & LEAF_BIT != 0 {
                 leaf(cur, cur_lanes & alive, cull);
-                alive &= !finished_lanes(cull);
+                alive &= !finished_lanes::<I>(cull);
                 if alive == 0 {
                     return;
                 }
-                (cull8, cmax) = masked(cull);
+                (cull8, cmax) = masked(cull, lanes);
                 if alive.count_ones() <= SWITCH_LANES {
                     // finish the remaining lanes one by one from the pending entries, each
                     // lane only where the entry is not behind its own culling distance (the
                     // frustum's entry distance bounds every lane's from below)
                     while let Some((r, t, lm)) = stack.pop() {
-                        let reach = f32x8::from(*cull).simd_ge(f32x8::splat(t)).to_bitmask();
+                        let reach = I::V8::load(cull).ge(I::V8::splat(t));
                         let lm = lm & alive & reach;
                         if lm != 0 {
-                            single_lanes::<I, LEAVES_FIRST, L>(nodes, r, pr, lm, cull, &mut leaf);
-                            alive &= !finished_lanes(cull);
+                            single_lanes_outlined::<I, LEAVES_FIRST, L>(
+                                nodes, r, pr, lm, cull, &mut leaf,
+                            );
+                            alive &= !finished_lanes::<I>(cull);
                             if alive == 0 {
                                 return;
                             }
@@ -621,7 +653,7 @@ pub(crate) fn traverse_packet_with<
                 let child = node.child[i];
                 if LANE_TEST {
                     lms[i] = if child & LEAF_BIT != 0 {
-                        let lm = I::lanes_hit(&pr.r8, node, i, cull8) & alive;
+                        let lm = I::lanes_hit(&pr.r8, node, i, cull8.wide()) & alive;
                         if lm == 0 {
                             continue;
                         }

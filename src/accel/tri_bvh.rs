@@ -143,9 +143,9 @@ const WOOP8_LANES: u32 = 4;
 
 impl PacketWoop {
     #[inline(always)]
-    fn new(rays: &RayPacket, active: u32) -> Self {
+    fn new<I: Isa>(rays: &RayPacket, active: u32) -> Self {
         PacketWoop {
-            w8: WoopRay8::new(rays, active),
+            w8: WoopRay8::new::<I::V8>(rays, active),
             have: 0,
             org: [[0.0; 3]; PACKET_LANES],
             s: [[0.0; 3]; PACKET_LANES],
@@ -529,8 +529,8 @@ impl TriangleBvh {
         let mut best: [Closest; PACKET_LANES] =
             std::array::from_fn(|l| Closest::new(rays.t_max[l]));
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
-        for (group, o) in octant_groups(rays, active) {
-            let pr = PacketRays::new(rays, group, o);
+        for (group, o) in octant_groups::<I>(rays, active) {
+            let pr = PacketRays::new_with::<I>(rays, group, o);
             traverse_packet_with::<I, false, false, _>(
                 &self.nodes,
                 self.root,
@@ -539,7 +539,11 @@ impl TriangleBvh {
                 &mut cull,
                 #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                    let pw = get_or_make(
+                        &mut pw,
+                        #[inline(always)]
+                        || PacketWoop::new::<I>(rays, active),
+                    );
                     for b in self.leaf(r) {
                         leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
                     }
@@ -574,8 +578,8 @@ impl TriangleBvh {
         let mut pw: Option<PacketWoop> = None;
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         let mut result = 0u32;
-        for (group, o) in octant_groups(rays, active) {
-            let pr = PacketRays::new(rays, group, o);
+        for (group, o) in octant_groups::<I>(rays, active) {
+            let pr = PacketRays::new_with::<I>(rays, group, o);
             traverse_packet_with::<I, false, true, _>(
                 &self.nodes,
                 self.root,
@@ -584,7 +588,11 @@ impl TriangleBvh {
                 &mut cull,
                 #[inline(always)]
                 |r, lanes, cull| {
-                    let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                    let pw = get_or_make(
+                        &mut pw,
+                        #[inline(always)]
+                        || PacketWoop::new::<I>(rays, active),
+                    );
                     let mut m = 0;
                     for b in self.leaf(r) {
                         m |= leaf_any_packet::<I, F>(b, pw, rays, lanes & !m, filter);
@@ -647,8 +655,8 @@ impl TriangleBvh {
         let mut pw: Option<PacketWoop> = None;
         let mut best: [Closest; PACKET_LANES] =
             std::array::from_fn(|l| Closest::new(rays.t_max[l]));
-        for (group, o) in octant_groups(rays, active) {
-            let pr = PacketRays::new(rays, group, o);
+        for (group, o) in octant_groups::<Counting>(rays, active) {
+            let pr = PacketRays::new_with::<Counting>(rays, group, o);
             if any_hit {
                 traverse_packet_with::<Counting, false, true, _>(
                     &self.nodes,
@@ -657,7 +665,7 @@ impl TriangleBvh {
                     group,
                     &mut cull,
                     |r, lanes, cull| {
-                        let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                        let pw = get_or_make(&mut pw, || PacketWoop::new::<Counting>(rays, active));
                         v.leaves += 1;
                         let mut m = 0;
                         for b in self.leaf(r) {
@@ -688,7 +696,7 @@ impl TriangleBvh {
                     group,
                     &mut cull,
                     |r, lanes, cull| {
-                        let pw = get_or_make(&mut pw, || PacketWoop::new(rays, active));
+                        let pw = get_or_make(&mut pw, || PacketWoop::new::<Counting>(rays, active));
                         v.leaves += 1;
                         for b in self.leaf(r) {
                             v.triangles += 4 * u64::from(lanes.count_ones());

@@ -13,6 +13,7 @@ use glam::Vec3;
 use wide::{f32x4, f32x8};
 
 use super::Ray;
+use super::isa::Vec8;
 
 /// Per-ray constants of the watertight test: the axis permutation (`kz` = the
 /// largest |direction| component) and the shear constants.
@@ -350,37 +351,44 @@ pub(crate) struct WoopRay8 {
 impl WoopRay8 {
     /// For the lanes `lanes` of `rays`; `None` unless they share their origin and the
     /// axis permutation of [`WoopRay::new`] (same `kz`, same sign of `dir[kz]`).
-    /// The shear constants are the same divisions as in [`WoopRay::new`], 8 at once.
+    /// The shear constants are the same divisions as in [`WoopRay::new`], 8 at once in
+    /// the lanes `V`.
     #[inline(always)]
-    pub fn new(rays: &super::RayPacket, lanes: u32) -> Option<Self> {
+    pub fn new<V: Vec8>(rays: &super::RayPacket, lanes: u32) -> Option<Self> {
         let f = lanes.trailing_zeros() as usize;
-        let d = rays.dir.map(f32x8::from);
+        // (no closures and no `array::map` on the lanes `V`: a part left out of line would
+        // be compiled for the baseline target)
+        let d = [
+            V::load(&rays.dir[0]),
+            V::load(&rays.dir[1]),
+            V::load(&rays.dir[2]),
+        ];
         let w0 = WoopRay::new(
             Vec3::new(rays.origin[0][f], rays.origin[1][f], rays.origin[2][f]),
             Vec3::new(rays.dir[0][f], rays.dir[1][f], rays.dir[2][f]),
         );
         let k = w0.k.map(usize::from);
-        let a = d.map(|v| v.abs());
-        let is0 = a[0].simd_ge(a[1]) & a[0].simd_ge(a[2]);
-        let is1 = !is0 & a[1].simd_ge(a[2]);
+        let a = [d[0].abs(), d[1].abs(), d[2].abs()];
+        let is0 = a[0].ge(a[1]) & a[0].ge(a[2]);
+        let is1 = !is0 & a[1].ge(a[2]);
         let is2 = !is0 & !is1;
         let same_k = [is0, is1, is2][k[2]];
         let dz = d[k[2]];
-        let neg = dz.simd_lt(f32x8::ZERO);
+        let neg = dz.lt(V::splat(0.0));
         let same_sign = if rays.dir[k[2]][f] < 0.0 { neg } else { !neg };
         let mut same_o = same_k & same_sign;
         for ax in 0..3 {
-            same_o &= f32x8::from(rays.origin[ax]).simd_eq(f32x8::splat(rays.origin[ax][f]));
+            same_o &= V::load(&rays.origin[ax]).eq(V::splat(rays.origin[ax][f]));
         }
-        if same_o.to_bitmask() & lanes != lanes {
+        if same_o & lanes != lanes {
             return None;
         }
         Some(WoopRay8 {
             org: w0.org,
             k: w0.k,
-            sx: d[k[0]] / dz,
-            sy: d[k[1]] / dz,
-            sz: f32x8::splat(1.0) / dz,
+            sx: (d[k[0]] / dz).wide(),
+            sy: (d[k[1]] / dz).wide(),
+            sz: (V::splat(1.0) / dz).wide(),
         })
     }
 

@@ -116,8 +116,8 @@ fn closest_packet_with<I: Isa, T: Tally, F: FnMut(u32, &mut RayPacket, u8)>(
         return;
     }
     let mut cull: [f32; PACKET_LANES] = rays.t_max.map(cull_of);
-    for (group, oct) in octant_groups(rays, active) {
-        let pr = PacketRays::new(rays, group, oct);
+    for (group, oct) in octant_groups::<I>(rays, active) {
+        let pr = PacketRays::new_with::<I>(rays, group, oct);
         traverse_lanes::<I, T, _>(
             nodes,
             root,
