@@ -550,21 +550,26 @@ impl TriangleBvh {
                 },
             );
         }
-        let mut m = active;
-        while m != 0 {
-            let l = m.trailing_zeros() as usize;
-            m &= m - 1;
+        // selects, not branches (whether a lane hit is data, often mispredicted); one pass
+        // over all lanes when all are active (camera packets)
+        let mut store = |l: usize| {
             let h = &best[l];
-            if h.prim == u32::MAX {
-                hits.t[l] = f32::INFINITY;
-                hits.prim[l] = u32::MAX;
-                hits.u[l] = 0.0;
-                hits.v[l] = 0.0;
-            } else {
-                hits.t[l] = h.t;
-                hits.prim[l] = h.prim;
-                hits.u[l] = h.u;
-                hits.v[l] = h.v;
+            let hit = h.prim != u32::MAX;
+            hits.t[l] = if hit { h.t } else { f32::INFINITY };
+            hits.prim[l] = h.prim;
+            hits.u[l] = if hit { h.u } else { 0.0 };
+            hits.v[l] = if hit { h.v } else { 0.0 };
+        };
+        if active == (1 << PACKET_LANES) - 1 {
+            for l in 0..PACKET_LANES {
+                store(l);
+            }
+        } else {
+            let mut m = active;
+            while m != 0 {
+                let l = m.trailing_zeros() as usize;
+                m &= m - 1;
+                store(l);
             }
         }
     }
