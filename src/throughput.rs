@@ -383,11 +383,14 @@ fn trace_pass(
                         origin: org.to_array().map(|c| [c; PACKET_LANES]),
                         ..RayPacket::default()
                     };
+                    // one packet for the tile: a whole block rewrites only the directions
+                    // (the query reads all lanes as vectors; re-storing the rest lane by
+                    // lane would make those loads wait for the stores)
+                    let mut rp = blank;
                     let mut y = y0;
                     while y < y1 {
                         let mut x = x0;
                         while x < x1 {
-                            let mut rp = blank;
                             // a whole 4x2 block (all but a cut tile's edge): its two rows
                             // of directions are 4 consecutive entries each, written without
                             // a test per lane
@@ -407,6 +410,7 @@ fn trace_pass(
                                 }
                                 rp.active = 0xff;
                             } else {
+                                rp = blank;
                                 for l in 0..PACKET_LANES {
                                     let (px, py) = (x + l as u32 % 4, y + l as u32 / 4);
                                     if px < x1 && py < y1 {

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
-use super::isa::{Counting, Isa, Kernel, dispatch, kernel_accessors};
+use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
@@ -606,10 +606,12 @@ impl TriangleBvh {
                         }
                     }
                     result |= m;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        cull[l] = f32::NEG_INFINITY;
+                    if m != 0 {
+                        // one vector store: the traversal reads `cull` back as a vector
+                        // (lane by lane stores would make that load wait for them)
+                        *cull = I::V8::splat(f32::NEG_INFINITY)
+                            .select(I::V8::load(cull), m)
+                            .store();
                     }
                 },
             );
