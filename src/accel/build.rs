@@ -1086,6 +1086,26 @@ fn build_seq(
     idx as u32
 }
 
+thread_local! {
+    /// The scratch of this thread's last subtree build, kept for the next one (so that
+    /// the many small subtrees at the bottom of the parallel top do not each allocate
+    /// and clear their bins and grow their partition buffer).
+    static SCRATCH: std::cell::Cell<Option<Box<Scratch>>> = const { std::cell::Cell::new(None) };
+}
+
+/// Runs `f` with this thread's scratch (a new one if it is in use further up the stack).
+fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
+    let mut s = SCRATCH.take().unwrap_or_else(|| {
+        Box::new(Scratch {
+            bins: Bins::new(),
+            cands: Vec::with_capacity(8 * WIDTH),
+        })
+    });
+    let r = f(&mut s);
+    SCRATCH.set(Some(s));
+    r
+}
+
 /// The top of the wide tree, built in parallel: nodes whose children were built by
 /// separate tasks, down to pieces built on one thread.
 enum Top {
@@ -1103,11 +1123,7 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
             nodes: Vec::with_capacity(c.n / 8 + 1),
             leaves: Vec::with_capacity(c.n / 2 + 1),
         };
-        let mut scratch = Scratch {
-            bins: Bins::new(),
-            cands: Vec::with_capacity(8 * WIDTH),
-        };
-        let r = build_seq(prims, ids, offset, c, p, &mut scratch, &mut piece);
+        let r = with_scratch(|s| build_seq(prims, ids, offset, c, p, s, &mut piece));
         return Top::Piece(piece, r);
     }
     // Choose the children, splitting each opened pair on two threads
@@ -1117,8 +1133,8 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
         let (pl, pr) = prims[c.start..c.start + c.n].split_at_mut(mid);
         let (il, ir) = ids[c.start..c.start + c.n].split_at_mut(mid);
         let (l, mut r) = rayon::join(
-            || Cand::new(pl, il, 0, mid, d, li, p, &mut Bins::new()),
-            || Cand::new(pr, ir, 0, c.n - mid, d, ri, p, &mut Bins::new()),
+            || with_scratch(|s| Cand::new(pl, il, 0, mid, d, li, p, &mut s.bins)),
+            || with_scratch(|s| Cand::new(pr, ir, 0, c.n - mid, d, ri, p, &mut s.bins)),
         );
         let l = Cand {
             start: c.start,
@@ -1247,7 +1263,7 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
     // Build the tree with leaf references local to the leaf list
     let inf = info(prims);
     let n = prims.len();
-    let root = Cand::new(prims, ids, 0, n, 0, inf, p, &mut Bins::new());
+    let root = with_scratch(|s| Cand::new(prims, ids, 0, n, 0, inf, p, &mut s.bins));
     let (mut nodes, mut leaves) = (Vec::new(), Vec::new());
     if root.is_leaf() {
         let mut node = wide_node(std::slice::from_ref(&root));
@@ -1552,6 +1568,42 @@ mod tests {
         simd::FORCE_BASELINE.store(false, Relaxed);
         assert!(fast.1 > prims.len() / 32, "{} nodes", fast.1);
         assert_eq!(fast, base);
+    }
+
+    #[test]
+    fn a_reused_scratch_gives_the_tree_of_a_fresh_one() {
+        let params = Params {
+            max_leaf: 4,
+            block: 4,
+            trav_cost: 1.0,
+            isect_cost: 1.0,
+        };
+        let build = |prims: &[PrimRef], ids: &[u32]| {
+            let (mut p, mut i) = (prims.to_vec(), ids.to_vec());
+            let mut leaves = Vec::new();
+            let (nodes, root) = build_wide(&mut p, &mut i, &params, |start, leaf| {
+                leaves.push((start, leaf.to_vec()));
+                LEAF_BIT | (leaves.len() - 1) as u32
+            });
+            (format!("{nodes:?}"), nodes.len(), root, bits(&p), i, leaves)
+        };
+        let (big, big_ids) = prims_with_signed_zeros(3 * PAR_PARTITION);
+        let (small, small_ids) = random_prims(3000);
+        // a new one-thread pool has a new thread: its first build starts from new scratch
+        let pool = || {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(1)
+                .build()
+                .expect("a one-thread pool")
+        };
+        let fresh = pool().install(|| build(&big, &big_ids));
+        let reused = pool().install(|| {
+            let small_tree = build(&small, &small_ids);
+            assert!(small_tree.1 > 3000 / 32, "{} nodes", small_tree.1);
+            build(&big, &big_ids)
+        });
+        assert!(fresh.1 > big.len() / 32, "{} nodes", fresh.1);
+        assert_eq!(fresh, reused);
     }
 
     #[test]
