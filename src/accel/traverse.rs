@@ -96,21 +96,112 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
     if start == EMPTY {
         return;
     }
+    if !ORDERED {
+        return traverse_any::<I, L>(nodes, start, nr, cull, leaf);
+    }
     // one copy of the loop per ray octant (near/far planes known at compile time)
     match nr.octant {
-        0 => traverse_oct::<I, 0, ORDERED, L>(nodes, start, nr, cull, leaf),
-        1 => traverse_oct::<I, 1, ORDERED, L>(nodes, start, nr, cull, leaf),
-        2 => traverse_oct::<I, 2, ORDERED, L>(nodes, start, nr, cull, leaf),
-        3 => traverse_oct::<I, 3, ORDERED, L>(nodes, start, nr, cull, leaf),
-        4 => traverse_oct::<I, 4, ORDERED, L>(nodes, start, nr, cull, leaf),
-        5 => traverse_oct::<I, 5, ORDERED, L>(nodes, start, nr, cull, leaf),
-        6 => traverse_oct::<I, 6, ORDERED, L>(nodes, start, nr, cull, leaf),
-        _ => traverse_oct::<I, 7, ORDERED, L>(nodes, start, nr, cull, leaf),
+        0 => traverse_oct::<I, 0, L>(nodes, start, nr, cull, leaf),
+        1 => traverse_oct::<I, 1, L>(nodes, start, nr, cull, leaf),
+        2 => traverse_oct::<I, 2, L>(nodes, start, nr, cull, leaf),
+        3 => traverse_oct::<I, 3, L>(nodes, start, nr, cull, leaf),
+        4 => traverse_oct::<I, 4, L>(nodes, start, nr, cull, leaf),
+        5 => traverse_oct::<I, 5, L>(nodes, start, nr, cull, leaf),
+        6 => traverse_oct::<I, 6, L>(nodes, start, nr, cull, leaf),
+        _ => traverse_oct::<I, 7, L>(nodes, start, nr, cull, leaf),
     }
 }
 
 #[inline(always)]
-fn traverse_oct<I: Isa, const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
+fn traverse_any<I: Isa, L: FnMut(u32, &mut f32) -> bool>(
+    nodes: &[Node],
+    start: u32,
+    nr: &NodeRay,
+    cull: &mut f32,
+    leaf: L,
+) {
+    match nr.octant {
+        0 => traverse_any_oct::<I, 0, L>(nodes, start, nr, cull, leaf),
+        1 => traverse_any_oct::<I, 1, L>(nodes, start, nr, cull, leaf),
+        2 => traverse_any_oct::<I, 2, L>(nodes, start, nr, cull, leaf),
+        3 => traverse_any_oct::<I, 3, L>(nodes, start, nr, cull, leaf),
+        4 => traverse_any_oct::<I, 4, L>(nodes, start, nr, cull, leaf),
+        5 => traverse_any_oct::<I, 5, L>(nodes, start, nr, cull, leaf),
+        6 => traverse_any_oct::<I, 6, L>(nodes, start, nr, cull, leaf),
+        _ => traverse_any_oct::<I, 7, L>(nodes, start, nr, cull, leaf),
+    }
+}
+
+/// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
+/// hit ends the query without descending: a large occluder high in the tree is found at
+/// once); the interior ones are visited longest stretch of the ray inside first, as the
+/// likeliest to hold a hit (Sponza: 3.5 node visits per ray against 8.1 front to back). The
+/// stack holds references only: an any-hit query never lowers the culling distance, so
+/// nothing is culled on pop, and the sort keys are integers.
+#[inline(always)]
+fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
+    nodes: &[Node],
+    start: u32,
+    nr: &NodeRay,
+    cull: &mut f32,
+    mut leaf: L,
+) {
+    let mut stack: Stack<u32, STACK_SIZE> = Stack::new();
+    let mut cur = start;
+    loop {
+        if cur & LEAF_BIT != 0 {
+            if leaf(cur, cull) {
+                return;
+            }
+        } else {
+            let node = &nodes[cur as usize];
+            let (mask, (tn, tf)) = I::node_hit_span::<OCT>(nr, node, *cull);
+            let mut leaves = mask & node.leaf_mask;
+            while leaves != 0 {
+                let i = leaves.trailing_zeros() as usize;
+                leaves &= leaves - 1;
+                if leaf(node.child[i], cull) {
+                    return;
+                }
+            }
+            let inner = mask & !node.leaf_mask;
+            if inner != 0 {
+                if inner & (inner - 1) == 0 {
+                    cur = node.child[inner.trailing_zeros() as usize];
+                    continue;
+                }
+                // keys with the slot in the low 3 bits: one integer compare per step
+                let mut c = [0u32; WIDTH];
+                let mut k = 0;
+                let mut m = inner;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let e = (ordered_bits(tn[i] - tf[i]) & !7) | i as u32;
+                    let mut j = k;
+                    while j > 0 && c[j - 1] > e {
+                        c[j] = c[j - 1];
+                        j -= 1;
+                    }
+                    c[j] = e;
+                    k += 1;
+                }
+                for &e in c[1..k].iter().rev() {
+                    stack.push(node.child[(e & 7) as usize]);
+                }
+                cur = node.child[(c[0] & 7) as usize];
+                continue;
+            }
+        }
+        match stack.pop() {
+            Some(r) => cur = r,
+            None => return,
+        }
+    }
+}
+
+#[inline(always)]
+fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
     start: u32,
     nr: &NodeRay,
@@ -129,61 +220,14 @@ fn traverse_oct<I: Isa, const OCT: u32, const ORDERED: bool, L: FnMut(u32, &mut 
                 break;
             }
             let node = &nodes[cur as usize];
-            let (mask, (tn, tf)) = if ORDERED {
-                let (mask, tn) = I::node_hit::<OCT>(nr, node, *cull);
-                (mask, (tn, [0.0; WIDTH]))
-            } else {
-                I::node_hit_span::<OCT>(nr, node, *cull)
-            };
+            let (mask, tn) = I::node_hit::<OCT>(nr, node, *cull);
             if mask == 0 {
                 break;
-            }
-            let mut mask = mask;
-            if !ORDERED {
-                // any hit: the leaves among the children first, a hit there ends the query
-                // without descending (a large occluder high in the tree is found at once)
-                let mut leaves = mask & node.leaf_mask;
-                if leaves != 0 && leaves != mask {
-                    while leaves != 0 {
-                        let i = leaves.trailing_zeros() as usize;
-                        leaves &= leaves - 1;
-                        if leaf(node.child[i], cull) {
-                            return;
-                        }
-                    }
-                    mask &= !node.leaf_mask;
-                }
             }
             let i0 = mask.trailing_zeros() as usize;
             let rest = mask & (mask - 1);
             if rest == 0 {
                 cur = node.child[i0];
-                continue;
-            }
-            if !ORDERED {
-                // any hit: the child the ray crosses over the longest stretch first, as it is
-                // the likeliest to hold a hit (Sponza: 3.5 node visits per ray against 8.1
-                // front to back, 8.2 nearest first)
-                let mut c = [(0f32, 0u32); WIDTH];
-                let mut k = 0;
-                let mut m = mask;
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let e = (tn[i] - tf[i], node.child[i]);
-                    let mut j = k;
-                    while j > 0 && c[j - 1].0 > e.0 {
-                        c[j] = c[j - 1];
-                        j -= 1;
-                    }
-                    c[j] = e;
-                    k += 1;
-                }
-                // (entry distances are not kept: an any-hit query never lowers `cull`)
-                for e in c[1..k].iter().rev() {
-                    stack.push((e.1, f32::NEG_INFINITY));
-                }
-                cur = c[0].1;
                 continue;
             }
             if rest & (rest - 1) == 0 {
