@@ -70,6 +70,23 @@ fn prefetch(nodes: &[Node], r: u32) {
 /// Lanes at or below which a packet continues as single rays.
 pub(crate) const SWITCH_LANES: u32 = 2;
 
+/// `per_octant!(octant, loop_fn::<I, L>(args))`: calls the copy of `loop_fn` whose const
+/// octant parameter is `octant` (0 to 7).
+macro_rules! per_octant {
+    ($oct:expr, $f:ident::<$I:ident, $L:ident>($($arg:expr),*)) => {
+        match $oct {
+            0 => $f::<$I, 0, $L>($($arg),*),
+            1 => $f::<$I, 1, $L>($($arg),*),
+            2 => $f::<$I, 2, $L>($($arg),*),
+            3 => $f::<$I, 3, $L>($($arg),*),
+            4 => $f::<$I, 4, $L>($($arg),*),
+            5 => $f::<$I, 5, $L>($($arg),*),
+            6 => $f::<$I, 6, $L>($($arg),*),
+            _ => $f::<$I, 7, $L>($($arg),*),
+        }
+    };
+}
+
 /// [`traverse_with`] on the portable kernels.
 #[inline(always)]
 #[allow(dead_code)] // kept for callers outside the dispatched queries
@@ -96,39 +113,17 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
     if start == EMPTY {
         return;
     }
-    if !ORDERED {
-        return traverse_any::<I, L>(nodes, start, nr, cull, leaf);
-    }
-    // one copy of the loop per ray octant (near/far planes known at compile time)
-    match nr.octant {
-        0 => traverse_oct::<I, 0, L>(nodes, start, nr, cull, leaf),
-        1 => traverse_oct::<I, 1, L>(nodes, start, nr, cull, leaf),
-        2 => traverse_oct::<I, 2, L>(nodes, start, nr, cull, leaf),
-        3 => traverse_oct::<I, 3, L>(nodes, start, nr, cull, leaf),
-        4 => traverse_oct::<I, 4, L>(nodes, start, nr, cull, leaf),
-        5 => traverse_oct::<I, 5, L>(nodes, start, nr, cull, leaf),
-        6 => traverse_oct::<I, 6, L>(nodes, start, nr, cull, leaf),
-        _ => traverse_oct::<I, 7, L>(nodes, start, nr, cull, leaf),
-    }
-}
-
-#[inline(always)]
-fn traverse_any<I: Isa, L: FnMut(u32, &mut f32) -> bool>(
-    nodes: &[Node],
-    start: u32,
-    nr: &NodeRay,
-    cull: &mut f32,
-    leaf: L,
-) {
-    match nr.octant {
-        0 => traverse_any_oct::<I, 0, L>(nodes, start, nr, cull, leaf),
-        1 => traverse_any_oct::<I, 1, L>(nodes, start, nr, cull, leaf),
-        2 => traverse_any_oct::<I, 2, L>(nodes, start, nr, cull, leaf),
-        3 => traverse_any_oct::<I, 3, L>(nodes, start, nr, cull, leaf),
-        4 => traverse_any_oct::<I, 4, L>(nodes, start, nr, cull, leaf),
-        5 => traverse_any_oct::<I, 5, L>(nodes, start, nr, cull, leaf),
-        6 => traverse_any_oct::<I, 6, L>(nodes, start, nr, cull, leaf),
-        _ => traverse_any_oct::<I, 7, L>(nodes, start, nr, cull, leaf),
+    // one copy of each loop per ray octant (near/far planes known at compile time)
+    if ORDERED {
+        per_octant!(
+            nr.octant,
+            traverse_oct::<I, L>(nodes, start, nr, cull, leaf)
+        );
+    } else {
+        per_octant!(
+            nr.octant,
+            traverse_any_oct::<I, L>(nodes, start, nr, cull, leaf)
+        );
     }
 }
 
