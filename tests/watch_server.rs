@@ -115,15 +115,28 @@ fn frames_carry_the_term_buffers_and_follow_saves_and_errors() {
     let body = get(watch.addr, &format!("/frame/{id}")).body;
     assert_eq!(body, film_bytes(&reference_film(&scene)));
 
-    // A save: first the coarse pass (a quarter per side, 1 spp), then the full one.
+    // A save: first the coarse pass (a quarter per side, 1 spp), then the full one. The
+    // stream sends the latest state, so on a busy machine the full frame can replace the
+    // coarse one before it is sent; the frame ids still show that both passes ran.
     save(&scene, &scene_text("(0.1, 0.3, 0.9)"));
-    let coarse = events.until("a coarse frame", |s| s["frame"]["pass"] == "coarse");
-    assert_eq!(coarse["frame"]["width"], 16);
-    assert_eq!(coarse["frame"]["height"], 10);
-    assert_eq!(coarse["frame"]["samples"], 1);
-    let second = events.until("a new full frame", is_full);
+    let after_save = events.until("a frame of the save", |s| {
+        s["frame"]["id"].as_u64().is_some_and(|n| n > id)
+    });
+    let second = if after_save["frame"]["pass"] == "coarse" {
+        assert_eq!(after_save["frame"]["width"], 16);
+        assert_eq!(after_save["frame"]["height"], 10);
+        assert_eq!(after_save["frame"]["samples"], 1);
+        events.until("a new full frame", is_full)
+    } else {
+        eprintln!("note: the coarse frame was replaced by the full one before it was sent");
+        after_save
+    };
+    assert!(is_full(&second), "{second}");
     let second_id = second["frame"]["id"].as_u64().expect("id");
-    assert!(second_id > id);
+    assert!(
+        second_id >= id + 2,
+        "a coarse pass before the full one: {id} -> {second_id}"
+    );
     let body = get(watch.addr, &format!("/frame/{second_id}")).body;
     assert_eq!(body, film_bytes(&reference_film(&scene)));
     // Only the current frame is served.
