@@ -458,7 +458,7 @@ pub(crate) struct Avx2;
 
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx2 {
-    type V8 = avx2::V256;
+    type V8 = avx2::M256;
     #[inline(always)]
     fn outlined<R>(f: impl FnOnce() -> R) -> R {
         // SAFETY: see the type's comment (AVX2 is present whenever this runs).
@@ -516,7 +516,7 @@ pub(crate) struct Avx512;
 #[cfg(target_arch = "x86_64")]
 impl Isa for Avx512 {
     // AVX-512 compiles the AVX2 lanes' compares into mask registers itself
-    type V8 = avx2::V256;
+    type V8 = avx2::M256;
     #[inline(always)]
     fn outlined<R>(f: impl FnOnce() -> R) -> R {
         // SAFETY: see the type's comment (AVX-512 is present whenever this runs).
@@ -715,10 +715,11 @@ mod avx2 {
         }
     }
 
-    /// 8 AVX lanes for the generic triangle kernel. Its operations are only reached
-    /// from [`woop8`] below, which runs only where AVX2 is present.
+    /// 8 AVX lanes for the generic triangle kernel and the per-packet setup
+    /// ([`super::Vec8`]). Its operations are only reached from [`woop8`] below and from the
+    /// AVX2 and AVX-512 queries, which run only where AVX2 is present.
     #[derive(Clone, Copy)]
-    struct M256(__m256);
+    pub struct M256(__m256);
 
     m256_op!(M256, Add, add, _mm256_add_ps);
     m256_op!(M256, Sub, sub, _mm256_sub_ps);
@@ -765,20 +766,9 @@ mod avx2 {
         }
     }
 
-    /// 8 AVX lanes for the per-packet setup ([`super::Vec8`]) of the AVX2 and AVX-512
-    /// kernels: their types are only used inside functions compiled for those, which only
-    /// run where AVX2 is present.
-    #[derive(Clone, Copy)]
-    pub struct V256(__m256);
-
-    m256_op!(V256, Add, add, _mm256_add_ps);
-    m256_op!(V256, Sub, sub, _mm256_sub_ps);
-    m256_op!(V256, Mul, mul, _mm256_mul_ps);
-    m256_op!(V256, Div, div, _mm256_div_ps);
-
-    impl V256 {
+    impl M256 {
         #[inline(always)]
-        fn bits<const P: i32>(self, o: Self) -> u32 {
+        fn cmp_bits<const P: i32>(self, o: Self) -> u32 {
             // SAFETY: see the type's comment.
             unsafe { _mm256_movemask_ps(_mm256_cmp_ps::<P>(self.0, o.0)) as u32 }
         }
@@ -798,14 +788,14 @@ mod avx2 {
     }
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
-    impl super::Vec8 for V256 {
+    impl super::Vec8 for M256 {
         #[inline(always)]
         fn splat(x: f32) -> Self {
-            V256(unsafe { _mm256_set1_ps(x) })
+            M256(unsafe { _mm256_set1_ps(x) })
         }
         #[inline(always)]
         fn load(a: &[f32; 8]) -> Self {
-            V256(unsafe { ld(a) })
+            M256(unsafe { ld(a) })
         }
         #[inline(always)]
         fn store(self) -> [f32; 8] {
@@ -813,28 +803,29 @@ mod avx2 {
         }
         #[inline(always)]
         fn abs(self) -> Self {
-            V256(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
+            M256(unsafe { _mm256_andnot_ps(_mm256_set1_ps(-0.0), self.0) })
         }
         #[inline(always)]
         fn eq(self, o: Self) -> u32 {
-            self.bits::<_CMP_EQ_OQ>(o)
+            self.cmp_bits::<_CMP_EQ_OQ>(o)
         }
         #[inline(always)]
         fn ge(self, o: Self) -> u32 {
-            self.bits::<_CMP_GE_OS>(o)
+            self.cmp_bits::<_CMP_GE_OS>(o)
         }
         #[inline(always)]
         fn gt(self, o: Self) -> u32 {
-            self.bits::<_CMP_GT_OS>(o)
+            self.cmp_bits::<_CMP_GT_OS>(o)
         }
         #[inline(always)]
         fn lt(self, o: Self) -> u32 {
-            self.bits::<_CMP_LT_OS>(o)
+            self.cmp_bits::<_CMP_LT_OS>(o)
         }
         #[inline(always)]
         fn finite(self) -> u32 {
             // |x| < inf: false for infinities and NaN
-            self.abs().bits::<_CMP_LT_OQ>(Self::splat(f32::INFINITY))
+            self.abs()
+                .cmp_bits::<_CMP_LT_OQ>(Self::splat(f32::INFINITY))
         }
         #[inline(always)]
         fn sign_bits(self) -> u32 {
@@ -846,7 +837,7 @@ mod avx2 {
                 let bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
                 let b = _mm256_and_si256(_mm256_set1_epi32(bits as i32), bit);
                 let off = _mm256_cmpeq_epi32(b, _mm256_setzero_si256());
-                V256(_mm256_blendv_ps(self.0, o.0, _mm256_castsi256_ps(off)))
+                M256(_mm256_blendv_ps(self.0, o.0, _mm256_castsi256_ps(off)))
             }
         }
         #[inline(always)]

@@ -165,20 +165,14 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                     cur = node.child[inner.trailing_zeros() as usize];
                     continue;
                 }
-                // keys with the slot in the low 3 bits: one integer compare per step
+                // longest stretch inside first
                 let mut c = [0u32; WIDTH];
                 let mut k = 0;
                 let mut m = inner;
                 while m != 0 {
                     let i = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let e = (ordered_bits(tn[i] - tf[i]) & !7) | i as u32;
-                    let mut j = k;
-                    while j > 0 && c[j - 1] > e {
-                        c[j] = c[j - 1];
-                        j -= 1;
-                    }
-                    c[j] = e;
+                    insert_by_key(&mut c, k, tn[i] - tf[i], i);
                     k += 1;
                 }
                 for &e in c[1..k].iter().rev() {
@@ -577,6 +571,20 @@ fn ordered_bits(x: f32) -> u32 {
     b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
 }
 
+/// Inserts child slot `i` into `c[..k]`, kept ascending by `key`: the key's ordered bits with
+/// the slot in the low 3 bits, so each step is one integer compare and move (the order only
+/// steers the traversal, the results do not depend on it).
+#[inline(always)]
+fn insert_by_key(c: &mut [u32; WIDTH], k: usize, key: f32, i: usize) {
+    let e = (ordered_bits(key) & !7) | i as u32;
+    let mut j = k;
+    while j > 0 && c[j - 1] > e {
+        c[j] = c[j - 1];
+        j -= 1;
+    }
+    c[j] = e;
+}
+
 /// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
 /// distance; a lane is finished when it becomes `-inf`. `leaf(ref, lanes, cull)`
 /// tests a leaf for the given lanes and lowers their `cull`. With `LANE_TEST` the
@@ -679,9 +687,7 @@ pub(crate) fn traverse_packet_with<
             if fm == 0 {
                 break;
             }
-            // children sorted by a key whose low 3 bits are the child's slot: one integer
-            // compare and move per step (the order only steers the traversal, the results do
-            // not depend on it)
+            // children sorted by key (see `insert_by_key`)
             let mut c = [0u32; WIDTH];
             let mut lms = [0u32; WIDTH];
             let mut k = 0;
@@ -710,13 +716,7 @@ pub(crate) fn traverse_packet_with<
                 } else {
                     tn[i] - tf[i]
                 };
-                let e = (ordered_bits(key) & !7) | i as u32;
-                let mut j = k;
-                while j > 0 && c[j - 1] > e {
-                    c[j] = c[j - 1];
-                    j -= 1;
-                }
-                c[j] = e;
+                insert_by_key(&mut c, k, key, i);
                 k += 1;
             }
             if k == 0 {
