@@ -87,19 +87,6 @@ macro_rules! per_octant {
     };
 }
 
-/// [`traverse_with`] on the portable kernels.
-#[inline(always)]
-#[allow(dead_code)] // kept for callers outside the dispatched queries
-pub(crate) fn traverse<const ORDERED: bool, L: FnMut(u32, &mut f32) -> bool>(
-    nodes: &[Node],
-    start: u32,
-    nr: &NodeRay,
-    cull: &mut f32,
-    leaf: L,
-) {
-    traverse_with::<Sse2, ORDERED, L>(nodes, start, nr, cull, leaf)
-}
-
 /// Single-ray traversal from `start` with the kernels `I`. `leaf(ref, &mut cull)` tests a
 /// leaf, may lower `cull` (the culling distance) and returns `true` to stop the traversal.
 #[inline(always)]
@@ -585,7 +572,7 @@ fn insert_by_key(c: &mut [u32; WIDTH], k: usize, key: f32, i: usize) {
     c[j] = e;
 }
 
-/// Packet traversal of lanes `lanes` from `root`. `cull[l]` is lane `l`'s culling
+/// Packet traversal of lanes `lanes` from `root` with the kernels `I`. `cull[l]` is lane `l`'s culling
 /// distance; a lane is finished when it becomes `-inf`. `leaf(ref, lanes, cull)`
 /// tests a leaf for the given lanes and lowers their `cull`. With `LANE_TEST` the
 /// lanes passed are exactly those whose ray hits the leaf's box (per-lane 8-wide box
@@ -597,23 +584,8 @@ fn insert_by_key(c: &mut [u32; WIDTH], k: usize, key: f32, i: usize) {
 /// distance exceeds every live lane's `cull`. When at most `SWITCH_LANES` lanes are
 /// live the rest of the traversal continues per lane. Incoherent groups are traced
 /// per lane.
-#[inline(always)]
-#[allow(dead_code)] // kept for callers outside the dispatched queries
-pub(crate) fn traverse_packet<
-    const LANE_TEST: bool,
-    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
->(
-    nodes: &[Node],
-    root: u32,
-    pr: &PacketRays,
-    lanes: u32,
-    cull: &mut [f32; PACKET_LANES],
-    leaf: L,
-) {
-    traverse_packet_with::<Sse2, LANE_TEST, false, L>(nodes, root, pr, lanes, cull, leaf)
-}
-
-/// [`traverse_packet`] with the kernels `I`; with `LEAVES_FIRST` (any-hit queries) the leaf
+///
+/// With `LEAVES_FIRST` (any-hit queries) the leaf
 /// children of a node are visited before its interior children, those in the order of the
 /// longest stretch of the frustum inside them, and lanes left to finish one by one are traced
 /// in the any-hit order of [`traverse_with`].
