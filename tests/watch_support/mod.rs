@@ -216,8 +216,14 @@ impl Events {
         Events { reader }
     }
 
-    /// The next state.
+    /// The next state (at most 60 s).
     pub fn next(&mut self) -> Value {
+        self.next_by(Instant::now() + EVENT_LIMIT, "any state")
+    }
+
+    /// The next state, failing once `deadline` has passed: the server's idle comments
+    /// arrive between states, so the deadline is checked after each line read.
+    fn next_by(&mut self, deadline: Instant, what: &str) -> Value {
         let mut line = String::new();
         loop {
             line.clear();
@@ -226,24 +232,31 @@ impl Events {
             if let Some(data) = line.strip_prefix("data: ") {
                 return serde_json::from_str(data).expect("event JSON");
             }
+            assert!(
+                Instant::now() < deadline,
+                "no state with {what} within 60 s"
+            );
         }
     }
 
     /// Skips states until `accept` holds for one, which it returns (at most 60 s).
     pub fn until(&mut self, what: &str, accept: impl Fn(&Value) -> bool) -> Value {
-        let start = Instant::now();
+        let deadline = Instant::now() + EVENT_LIMIT;
         loop {
-            let state = self.next();
+            let state = self.next_by(deadline, what);
             if accept(&state) {
                 return state;
             }
             assert!(
-                start.elapsed() < Duration::from_secs(60),
-                "no state with {what}"
+                Instant::now() < deadline,
+                "no state with {what} within 60 s"
             );
         }
     }
 }
+
+/// How long a test waits for an event.
+const EVENT_LIMIT: Duration = Duration::from_secs(60);
 
 /// Writes a file the way editors that save in place do.
 pub fn save(path: &Path, text: &str) {
