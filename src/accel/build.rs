@@ -1243,6 +1243,36 @@ fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
     (nodes, leaves)
 }
 
+/// Runs `f` (a build) while one other worker of the pool stays awake, looking for its
+/// tasks. A rayon worker that finds nothing for about 40 µs goes to sleep, and the build
+/// has such gaps (the sequential partition of the root, the leaf emission); waking it
+/// again on the next `join` cost 16-70 µs before the other half started (teapot, 2
+/// threads), on each of the first joins of the top node. The result is that of `f()`.
+pub(crate) fn with_workers_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    if rayon::current_num_threads() < 2 {
+        return f();
+    }
+    let done = AtomicBool::new(false);
+    let (r, ()) = rayon::join(
+        || {
+            let r = f();
+            done.store(true, Ordering::Release);
+            r
+        },
+        // Not stolen, this runs after `f` on the same thread and returns at once;
+        // stolen, it runs the build's tasks as they appear until `f` is done
+        || {
+            while !done.load(Ordering::Acquire) {
+                if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                    std::hint::spin_loop();
+                }
+            }
+        },
+    );
+    r
+}
+
 /// Builds the `WIDTH`-wide BVH over `prims` (reordered together with `ids`): binned SAH
 /// splits, each wide node taking the children of its binary split and opening the child of
 /// largest area until it has `WIDTH` (the binary tree itself is never stored). Nodes are in
@@ -1647,5 +1677,28 @@ mod tests {
             assert!(partition_par(&mut wp, &mut wi, &m, a, k, left + 1).is_none());
             assert_eq!((bits(&wp), wi), (bits(&prims), ids.clone()));
         }
+    }
+
+    #[test]
+    fn a_build_with_workers_kept_awake_returns_its_result_on_any_pool() {
+        // parallel work inside, on pools of one to three threads, alone and nested in
+        // itself: the spinning worker must neither change the result nor wait forever
+        let work = || {
+            (0..100_000u64)
+                .into_par_iter()
+                .map(|i| i * i % 7)
+                .sum::<u64>()
+        };
+        let expected: u64 = (0..100_000u64).map(|i| i * i % 7).sum();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a thread pool");
+            assert_eq!(pool.install(|| with_workers_awake(work)), expected);
+            let nested = pool.install(|| with_workers_awake(|| with_workers_awake(work) + 1));
+            assert_eq!(nested, expected + 1, "{threads} threads");
+        }
+        assert_eq!(with_workers_awake(work), expected);
     }
 }

@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use wide::{f32x4, f32x8};
 
-use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
+use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
@@ -344,6 +344,11 @@ impl TriangleBvh {
     /// [`is_valid_triangle`] (zero area in f32, non-finite vertices) are left out and
     /// can never be hit. An empty slice gives a BVH that nothing hits.
     pub fn build(triangles: &[[Vec3; 3]]) -> TriangleBvh {
+        with_workers_awake(|| Self::build_awake(triangles))
+    }
+
+    /// [`TriangleBvh::build`], run with the pool's workers kept awake.
+    fn build_awake(triangles: &[[Vec3; 3]]) -> TriangleBvh {
         let t0 = Instant::now();
         let (mut prims, mut ids) = prim_refs(triangles.len(), |i| {
             let t = &triangles[i];
