@@ -1156,8 +1156,11 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
         at += c.n;
         jobs.push((pc, ic, start, Cand { start: 0, ..c }));
     }
+    // one task per child, each free to be stolen: rayon would otherwise hand out the
+    // children in runs of two, and the two threads end unevenly loaded
     let kids = jobs
         .into_par_iter()
+        .with_max_len(1)
         .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, p))
         .collect();
     Top::Node(Box::new(node), kids)
