@@ -1247,10 +1247,11 @@ fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
 }
 
 /// Runs `f` (a build) while one other worker of the pool stays awake, looking for its
-/// tasks. A rayon worker that finds nothing for about 40 µs goes to sleep, and the build
-/// has such gaps (the sequential partition of the root, the leaf emission); waking it
-/// again on the next `join` cost 16-70 µs before the other half started (teapot, 2
-/// threads), on each of the first joins of the top node. The result is that of `f()`.
+/// tasks. A rayon worker that finds nothing in some 30 rounds of looking goes to sleep,
+/// and the build has such gaps (the sequential partition of the root, the leaf
+/// emission); waking it again on the next `join` cost 16-70 µs before the other half
+/// started (teapot, 2 threads), on each of the first joins of the top node. The result
+/// is that of `f()`.
 pub(crate) fn with_workers_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
     use std::sync::atomic::{AtomicBool, Ordering};
     if rayon::current_num_threads() < 2 {
@@ -1264,11 +1265,14 @@ pub(crate) fn with_workers_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
             r
         },
         // Not stolen, this runs after `f` on the same thread and returns at once;
-        // stolen, it runs the build's tasks as they appear until `f` is done
+        // stolen, it runs the build's tasks as they appear until `f` is done, and
+        // between them yields the core to other processes without sleeping (on a
+        // loaded machine a worker that only spun would spend the time slices the
+        // build needs)
         || {
             while !done.load(Ordering::Acquire) {
                 if rayon::yield_now() != Some(rayon::Yield::Executed) {
-                    std::hint::spin_loop();
+                    std::thread::yield_now();
                 }
             }
         },
