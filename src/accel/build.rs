@@ -1156,8 +1156,11 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
         at += c.n;
         jobs.push((pc, ic, start, Cand { start: 0, ..c }));
     }
+    // one task per child, each free to be stolen: rayon would otherwise hand out the
+    // children in runs of two, and the two threads end unevenly loaded
     let kids = jobs
         .into_par_iter()
+        .with_max_len(1)
         .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, p))
         .collect();
     Top::Node(Box::new(node), kids)
@@ -1241,6 +1244,40 @@ fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
     // every job wrote each entry of its range
     unsafe { nodes.set_len(count) };
     (nodes, leaves)
+}
+
+/// Runs `f` (a build) while one other worker of the pool stays awake, looking for its
+/// tasks. A rayon worker that finds nothing in some 30 rounds of looking goes to sleep,
+/// and the build has such gaps (the sequential partition of the root, the leaf
+/// emission); waking it again on the next `join` cost 16-70 µs before the other half
+/// started (teapot, 2 threads), on each of the first joins of the top node. The result
+/// is that of `f()`.
+pub(crate) fn with_workers_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    if rayon::current_num_threads() < 2 {
+        return f();
+    }
+    let done = AtomicBool::new(false);
+    let (r, ()) = rayon::join(
+        || {
+            let r = f();
+            done.store(true, Ordering::Release);
+            r
+        },
+        // Not stolen, this runs after `f` on the same thread and returns at once;
+        // stolen, it runs the build's tasks as they appear until `f` is done, and
+        // between them yields the core to other processes without sleeping (on a
+        // loaded machine a worker that only spun would spend the time slices the
+        // build needs)
+        || {
+            while !done.load(Ordering::Acquire) {
+                if rayon::yield_now() != Some(rayon::Yield::Executed) {
+                    std::thread::yield_now();
+                }
+            }
+        },
+    );
+    r
 }
 
 /// Builds the `WIDTH`-wide BVH over `prims` (reordered together with `ids`): binned SAH
@@ -1647,5 +1684,28 @@ mod tests {
             assert!(partition_par(&mut wp, &mut wi, &m, a, k, left + 1).is_none());
             assert_eq!((bits(&wp), wi), (bits(&prims), ids.clone()));
         }
+    }
+
+    #[test]
+    fn a_build_with_workers_kept_awake_returns_its_result_on_any_pool() {
+        // parallel work inside, on pools of one to three threads, alone and nested in
+        // itself: the spinning worker must neither change the result nor wait forever
+        let work = || {
+            (0..100_000u64)
+                .into_par_iter()
+                .map(|i| i * i % 7)
+                .sum::<u64>()
+        };
+        let expected: u64 = (0..100_000u64).map(|i| i * i % 7).sum();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a thread pool");
+            assert_eq!(pool.install(|| with_workers_awake(work)), expected);
+            let nested = pool.install(|| with_workers_awake(|| with_workers_awake(work) + 1));
+            assert_eq!(nested, expected + 1, "{threads} threads");
+        }
+        assert_eq!(with_workers_awake(work), expected);
     }
 }
