@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 
 use wide::{f32x4, f32x8};
 
-use super::node::{Frustum, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::node::{Frustum, Node, NodeRay, NodeRay8, WIDTH, child_key, flat};
 use super::traverse::lane_mask;
 use super::triangle::{WoopRay8, woop8};
 
@@ -341,9 +341,10 @@ pub(crate) trait Isa {
     /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
     /// planes fixed for octant `OCT`: the hit mask and the entry distances.
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
-    /// [`Isa::node_hit`], also returning the exit distances (clamped to `cull`; any-hit
-    /// queries order children by the length of the ray inside them).
-    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span);
+    /// [`Isa::node_hit`] for any-hit queries, which visit the children longest stretch of
+    /// the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
+    /// minus exit distance, the exit clamped to `cull`), computed in vector lanes.
+    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]);
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
     /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
@@ -372,9 +373,10 @@ impl Isa for Sse2 {
         (mask, flat(t))
     }
     #[inline(always)]
-    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
         let (mask, t, f) = nr.hit_oct_span::<OCT>(n, cull);
-        (mask, (flat(t), flat(f)))
+        let (t, f) = (flat(t), flat(f));
+        (mask, std::array::from_fn(|i| child_key(t[i] - f[i], i)))
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -427,9 +429,9 @@ impl Isa for Counting {
         Sse2::node_hit::<OCT>(nr, n, cull)
     }
     #[inline(always)]
-    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
         Self::count();
-        Sse2::node_hit_span::<OCT>(nr, n, cull)
+        Sse2::node_hit_keys::<OCT>(nr, n, cull)
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -470,9 +472,9 @@ impl Isa for Avx2 {
         unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
     }
     #[inline(always)]
-    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
         // SAFETY: as above.
-        unsafe { avx2::node_hit_span::<OCT>(nr, n, cull) }
+        unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull) }
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -528,8 +530,8 @@ impl Isa for Avx512 {
         Avx2::node_hit::<OCT>(nr, n, cull)
     }
     #[inline(always)]
-    fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
-        Avx2::node_hit_span::<OCT>(nr, n, cull)
+    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
+        Avx2::node_hit_keys::<OCT>(nr, n, cull)
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -619,14 +621,40 @@ mod avx2 {
         n: &Node,
         cull: f32,
     ) -> (u32, [f32; WIDTH]) {
-        let (mask, (tnear, _)) = unsafe { node_hit_span::<OCT>(nr, n, cull) };
-        (mask, tnear)
+        let (mask, tnear, _) = unsafe { node_span::<OCT>(nr, n, cull) };
+        (mask, unsafe { store(tnear) })
     }
 
     // `target_feature` (not `inline(always)`): as above
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn node_hit_span<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, Span) {
+    pub unsafe fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [u32; WIDTH]) {
+        unsafe {
+            let (mask, tnear, tfar) = node_span::<OCT>(nr, n, cull);
+            // `child_key` in the lanes: ordered bits of `tn - tf`, low 3 bits the slot
+            let b = _mm256_castps_si256(_mm256_sub_ps(tnear, tfar));
+            let flip = _mm256_or_si256(_mm256_srai_epi32::<31>(b), _mm256_set1_epi32(i32::MIN));
+            let key = _mm256_or_si256(
+                _mm256_and_si256(_mm256_xor_si256(b, flip), _mm256_set1_epi32(!7)),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            );
+            let mut out = [0u32; WIDTH];
+            _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, key);
+            (mask, out)
+        }
+    }
+
+    /// The hit mask, entry and exit distances of the 8 children, in registers.
+    #[inline(always)]
+    unsafe fn node_span<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, __m256, __m256) {
         let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
         let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
         unsafe {
@@ -649,7 +677,7 @@ mod avx2 {
                 _mm256_min_ps(ty1, _mm256_min_ps(tz1, _mm256_set1_ps(cull))),
             );
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
-            (mask, (store(tnear), store(tfar)))
+            (mask, tnear, tfar)
         }
     }
 

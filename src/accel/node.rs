@@ -43,6 +43,22 @@ pub(crate) fn refresh_culls(cull: &mut [f32], t_max: &[f32], lanes: u32) {
     }
 }
 
+/// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
+/// have all bits flipped, the others the sign bit (branch-free).
+#[inline(always)]
+pub(crate) fn ordered_bits(x: f32) -> u32 {
+    let b = x.to_bits();
+    b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
+}
+
+/// Sort key of child slot `i` with the float key `key`: its ordered bits with the slot in the
+/// low 3 bits, so that ordering children is one integer compare per step and ties are
+/// broken by slot (the order only steers a traversal, results do not depend on it).
+#[inline(always)]
+pub(crate) fn child_key(key: f32, i: usize) -> u32 {
+    (ordered_bits(key) & !7) | i as u32
+}
+
 /// Children per node.
 pub(crate) const WIDTH: usize = 8;
 /// `f32x4` groups per plane.

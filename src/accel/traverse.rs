@@ -11,7 +11,7 @@ use wide::{f32x4, f32x8};
 
 use super::build::STACK_SIZE;
 use super::isa::{Isa, Sse2, Vec8};
-use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH};
+use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, child_key};
 use super::{PACKET_LANES, RayPacket};
 
 /// Fixed-capacity traversal stack that costs nothing to create (no zeroing of the
@@ -137,7 +137,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
         } else {
             let node = &nodes[cur as usize];
-            let (mask, (tn, tf)) = I::node_hit_span::<OCT>(nr, node, *cull);
+            let (mask, keys) = I::node_hit_keys::<OCT>(nr, node, *cull);
             let mut leaves = mask & node.leaf_mask;
             while leaves != 0 {
                 let i = leaves.trailing_zeros() as usize;
@@ -148,8 +148,22 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
             let inner = mask & !node.leaf_mask;
             if inner != 0 {
-                if inner & (inner - 1) == 0 {
-                    cur = node.child[inner.trailing_zeros() as usize];
+                let i0 = inner.trailing_zeros() as usize;
+                let rest = inner & (inner - 1);
+                if rest == 0 {
+                    cur = node.child[i0];
+                    continue;
+                }
+                if rest & (rest - 1) == 0 {
+                    // two children (the commonest case): one compare of their keys
+                    let i1 = rest.trailing_zeros() as usize;
+                    let (first, second) = if keys[i0] < keys[i1] {
+                        (i0, i1)
+                    } else {
+                        (i1, i0)
+                    };
+                    stack.push(node.child[second]);
+                    cur = node.child[first];
                     continue;
                 }
                 // longest stretch inside first
@@ -159,7 +173,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 while m != 0 {
                     let i = m.trailing_zeros() as usize;
                     m &= m - 1;
-                    insert_by_key(&mut c, k, tn[i] - tf[i], i);
+                    insert_key(&mut c, k, keys[i]);
                     k += 1;
                 }
                 for &e in c[1..k].iter().rev() {
@@ -550,21 +564,19 @@ fn masked_culls<I: Isa>(cull: &[f32; PACKET_LANES], lanes: u32) -> (I::V8, f32) 
     (c, c.hmax())
 }
 
-/// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
-/// have all bits flipped, the others the sign bit (branch-free).
-#[inline(always)]
-fn ordered_bits(x: f32) -> u32 {
-    let b = x.to_bits();
-    b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
-}
-
 /// Inserts child slot `i` into `c[..k]`, kept ascending by `key`: the key's ordered bits with
 /// the slot in the low 3 bits, so each step is one integer compare and move (the order only
 /// steers the traversal, the results do not depend on it).
 #[inline(always)]
 fn insert_by_key(c: &mut [u32; WIDTH], k: usize, key: f32, i: usize) {
-    let e = (ordered_bits(key) & !7) | i as u32;
-    let mut j = k;
+    insert_key(c, k, child_key(key, i));
+}
+
+/// Inserts the key `e` (see [`child_key`]) into `c[..k]`, kept ascending.
+#[inline(always)]
+fn insert_key(c: &mut [u32; WIDTH], k: usize, e: u32) {
+    // at most WIDTH - 1 keys are already in (the clamp only drops the bounds checks)
+    let mut j = k.min(WIDTH - 1);
     while j > 0 && c[j - 1] > e {
         c[j] = c[j - 1];
         j -= 1;

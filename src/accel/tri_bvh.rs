@@ -10,7 +10,7 @@ use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
-use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
+use super::triangle::{TriBlock, WoopRay, WoopRay4, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
 
 /// Bottom-level structure over one triangle mesh: an 8-wide BVH (256-byte nodes) whose
@@ -79,6 +79,18 @@ fn leaf_closest<F: HitFilter>(
     best: &mut Closest,
     filter: &F,
 ) -> f32 {
+    leaf_closest4(b, &WoopRay4::from(wr), t_min, best, filter)
+}
+
+/// [`leaf_closest`] with the ray's constants in the kernel's form (made once per ray).
+#[inline(always)]
+fn leaf_closest4<F: HitFilter>(
+    b: &TriBlock,
+    wr: &WoopRay4,
+    t_min: f32,
+    best: &mut Closest,
+    filter: &F,
+) -> f32 {
     let (mask, t, v, w, det) = woop4(wr, b);
     if mask != 0 {
         let m =
@@ -99,6 +111,18 @@ fn leaf_closest<F: HitFilter>(
 /// Any hit in `(t_min, t_max)` in a leaf block that `filter` accepts.
 #[inline(always)]
 fn leaf_any<F: HitFilter>(b: &TriBlock, wr: &WoopRay, t_min: f32, t_max: f32, filter: &F) -> bool {
+    leaf_any4(b, &WoopRay4::from(wr), t_min, t_max, filter)
+}
+
+/// [`leaf_any`] with the ray's constants in the kernel's form (made once per ray).
+#[inline(always)]
+fn leaf_any4<F: HitFilter>(
+    b: &TriBlock,
+    wr: &WoopRay4,
+    t_min: f32,
+    t_max: f32,
+    filter: &F,
+) -> bool {
     let (mask, t, v, w, det) = woop4(wr, b);
     if mask == 0 {
         return false;
@@ -194,7 +218,12 @@ const BLOCK_COUNT_SHIFT: u32 = 27;
 #[inline(always)]
 fn leaf_blocks(r: u32) -> (usize, usize) {
     let first = (r & ((1 << BLOCK_COUNT_SHIFT) - 1)) as usize;
-    let n = ((r & !LEAF_BIT) >> BLOCK_COUNT_SHIFT) as usize + 1;
+    // one block per leaf: a constant, so the leaf loops of the queries vanish
+    let n = if MAX_LEAF_BLOCKS == 1 {
+        1
+    } else {
+        ((r & !LEAF_BIT) >> BLOCK_COUNT_SHIFT) as usize + 1
+    };
     (first, n)
 }
 
@@ -477,9 +506,9 @@ impl TriangleBvh {
             &mut cull,
             #[inline(always)]
             |r, c| {
-                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                let wr = get_or_make(&mut wr, || WoopRay4::new(ray.origin, ray.dir));
                 for b in self.leaf(r) {
-                    *c = leaf_closest(b, wr, ray.t_min, &mut best, filter);
+                    *c = leaf_closest4(b, wr, ray.t_min, &mut best, filter);
                 }
                 false
             },
@@ -500,10 +529,10 @@ impl TriangleBvh {
             &mut cull,
             #[inline(always)]
             |r, _| {
-                let wr = get_or_make(&mut wr, || WoopRay::new(ray.origin, ray.dir));
+                let wr = get_or_make(&mut wr, || WoopRay4::new(ray.origin, ray.dir));
                 // a plain loop: `Iterator::any` stayed a separate (baseline) function
                 for b in self.leaf(r) {
-                    if leaf_any(b, wr, ray.t_min, ray.t_max, filter) {
+                    if leaf_any4(b, wr, ray.t_min, ray.t_max, filter) {
                         hit = true;
                         break;
                     }

@@ -221,26 +221,54 @@ pub(crate) fn woop_lanes<L: Lanes>(rel: &[L; 9], sx: L, sy: L, sz: L) -> (u32, L
     let mut v = ax * cy - ay * cx;
     let mut w = bx * ay - by * ax;
 
-    // Recompute edges that came out exactly zero in double precision (paper, fig. 6)
+    // A lane with an edge function below zero and one above fails the sign test whatever the
+    // double-precision recomputation below makes of the zero ones (it only changes exact
+    // zeros; NaN fails both tests): most slots of a leaf are missed, so they stop here.
     let zero = L::zero();
+    let maybe_pos = u.ge(zero) & v.ge(zero) & w.ge(zero);
+    let maybe_neg = u.le(zero) & v.le(zero) & w.le(zero);
+    if L::bits(maybe_pos | maybe_neg) == 0 {
+        return (0, zero, zero, zero, zero);
+    }
+
+    // Recompute edges that came out exactly zero in double precision (paper, fig. 6)
     let any_zero = L::bits(u.eq(zero) | v.eq(zero) | w.eq(zero));
-    if any_zero != 0 {
+    if any_zero == 0 {
+        return woop_finish(u, v, w, maybe_pos | maybe_neg, az, bz, cz, sz);
+    }
+    {
         let xy = [ax, ay, bx, by, cx, cy].map(L::to_lanes);
         let mut uvw = [u, v, w].map(L::to_lanes);
         uvw_f64_lanes(any_zero, &xy, &mut uvw);
         [u, v, w] = uvw.map(L::from_lanes);
     }
 
-    // Inside when all three edge functions share a sign, and not parallel
+    // Inside when all three edge functions share a sign
     let pos = u.ge(zero) & v.ge(zero) & w.ge(zero);
     let neg = u.le(zero) & v.le(zero) & w.le(zero);
+    woop_finish(u, v, w, pos | neg, az, bz, cz, sz)
+}
+
+/// The end of [`woop_lanes`] from the final edge functions and the lanes inside: drops the
+/// parallel ones (`det == 0`), then the hit distance from the interpolated sheared z.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn woop_finish<L: Lanes>(
+    u: L,
+    v: L,
+    w: L,
+    inside: L::Mask,
+    az: L,
+    bz: L,
+    cz: L,
+    sz: L,
+) -> (u32, L, L, L, L) {
+    let zero = L::zero();
     let det = (u + v) + w;
-    let ok = L::bits(L::and_not(pos | neg, det.eq(zero)));
+    let ok = L::bits(L::and_not(inside, det.eq(zero)));
     if ok == 0 {
         return (0, zero, zero, zero, zero);
     }
-
-    // Hit distance from the interpolated sheared z
     let tn = (u * (sz * az) + v * (sz * bz)) + w * (sz * cz);
     (ok, tn / det, v, w, det)
 }
@@ -300,14 +328,44 @@ impl TriBlock {
     }
 }
 
+/// A [`WoopRay`] as the 4-slot kernel [`woop4`] reads it: the origin and shear constants
+/// splat over 4 lanes and the axes as indices. Made once per ray, so that a leaf test does
+/// no broadcasts or index clamps of its own (~20 of its ~115 instructions before).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct WoopRay4 {
+    pub org: [f32x4; 3],
+    pub s: [f32x4; 3],
+    /// [`axes`] of the ray (each below 3).
+    pub k: [usize; 3],
+}
+
+impl From<&WoopRay> for WoopRay4 {
+    #[inline(always)]
+    fn from(r: &WoopRay) -> Self {
+        WoopRay4 {
+            org: r.org.map(f32x4::splat),
+            s: r.s.map(f32x4::splat),
+            k: r.axes(),
+        }
+    }
+}
+
+impl WoopRay4 {
+    #[inline(always)]
+    pub fn new(origin: Vec3, dir: Vec3) -> Self {
+        Self::from(&WoopRay::new(origin, dir))
+    }
+}
+
 /// 4-wide kernel: the ray against the 4 slots of a block, [`woop_lanes`] on `f32x4`.
 /// Returns the mask of slots hit, their `t` and the `(v, w, det)` needed for the
 /// barycentrics of the accepted one.
 #[inline(always)]
-pub(crate) fn woop4(r: &WoopRay, b: &TriBlock) -> (u32, f32x4, f32x4, f32x4, f32x4) {
-    let k = r.axes();
-    let rel = std::array::from_fn(|c| b.v[3 * (c / 3) + k[c % 3]] - f32x4::splat(r.org[c % 3]));
-    let [sx, sy, sz] = r.s.map(f32x4::splat);
+pub(crate) fn woop4(r: &WoopRay4, b: &TriBlock) -> (u32, f32x4, f32x4, f32x4, f32x4) {
+    // (the `min` tells the compiler the axes are below 3: no bounds checks on the loads)
+    let k = r.k.map(|a| a.min(2));
+    let rel = std::array::from_fn(|c| b.v[3 * (c / 3) + k[c % 3]] - r.org[c % 3]);
+    let [sx, sy, sz] = r.s;
     woop_lanes(&rel, sx, sy, sz)
 }
 
