@@ -139,6 +139,15 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             let node = &nodes[cur as usize];
             let (mask, keys) = I::node_hit_keys::<OCT>(nr, node, *cull);
             let mut leaves = mask & node.leaf_mask;
+            let inner = mask & !node.leaf_mask;
+            if leaves != 0 {
+                // the interior children load while the leaves are tested
+                let mut m = inner;
+                while m != 0 {
+                    prefetch(nodes, node.child[m.trailing_zeros() as usize]);
+                    m &= m - 1;
+                }
+            }
             while leaves != 0 {
                 let i = leaves.trailing_zeros() as usize;
                 leaves &= leaves - 1;
@@ -146,7 +155,6 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                     return;
                 }
             }
-            let inner = mask & !node.leaf_mask;
             if inner != 0 {
                 let i0 = inner.trailing_zeros() as usize;
                 let rest = inner & (inner - 1);
@@ -229,27 +237,23 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 cur = node.child[near];
                 continue;
             }
-            let mut c = [(0f32, 0u32); WIDTH];
+            // nearest first, by integer keys (entries within a few ulps may come in slot
+            // order: the results do not depend on the order)
+            let mut c = [0u32; WIDTH];
             let mut k = 0;
             let mut m = mask;
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
-                // insertion into ascending order
-                let e = (tn[i], node.child[i]);
-                let mut j = k;
-                while j > 0 && c[j - 1].0 > e.0 {
-                    c[j] = c[j - 1];
-                    j -= 1;
-                }
-                c[j] = e;
+                insert_key(&mut c, k, child_key(tn[i], i));
                 k += 1;
             }
-            for e in c[1..k].iter().rev() {
-                prefetch(nodes, e.1);
-                stack.push((e.1, e.0));
+            for &e in c[1..k].iter().rev() {
+                let i = (e & 7) as usize;
+                prefetch(nodes, node.child[i]);
+                stack.push((node.child[i], tn[i]));
             }
-            cur = c[0].1;
+            cur = node.child[(c[0] & 7) as usize];
         }
         // pop, culling entries behind the current closest hit
         loop {

@@ -490,6 +490,10 @@ impl TriangleBvh {
     #[inline(always)]
     fn leaf(&self, r: u32) -> &[TriBlock] {
         let (first, n) = leaf_blocks(r);
+        if MAX_LEAF_BLOCKS == 1 {
+            // (a slice of at most one element: no loop in the callers)
+            return self.blocks.get(first).map_or(&[], std::slice::from_ref);
+        }
         self.blocks.get(first..first + n).unwrap_or(&[])
     }
 
