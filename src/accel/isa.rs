@@ -350,9 +350,12 @@ pub(crate) trait Isa {
     fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
     /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
-    /// 8-lane triangle test (see [`woop8`]).
-    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8);
+    /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<Self::V8>;
 }
+
+/// The 8-lane triangle test's hit mask and `t`, `v`, `w`, `det` per lane.
+pub(crate) type Woop8<V> = (u32, V, V, V, V);
 
 /// Entry and exit distances of a node's children.
 pub(crate) type Span = ([f32; WIDTH], [f32; WIDTH]);
@@ -391,7 +394,7 @@ impl Isa for Sse2 {
         r8.hit1(n, i, cull).0
     }
     #[inline(always)]
-    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<f32x8> {
         woop8(r, rel, j)
     }
 }
@@ -446,7 +449,7 @@ impl Isa for Counting {
         Sse2::lanes_hit(r8, n, i, cull)
     }
     #[inline(always)]
-    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<f32x8> {
         Sse2::woop8(r, rel, j)
     }
 }
@@ -490,7 +493,7 @@ impl Isa for Avx2 {
         unsafe { avx2::lanes_hit(r8, n, i, cull) }
     }
     #[inline(always)]
-    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<avx2::M256> {
         // SAFETY: as above.
         unsafe { avx2::woop8(r, rel, j) }
     }
@@ -545,7 +548,7 @@ impl Isa for Avx512 {
         unsafe { avx512::lanes_hit(r8, n, i, cull) }
     }
     #[inline(always)]
-    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<avx2::M256> {
         // SAFETY: as above.
         unsafe { avx512::woop8(r, rel, j) }
     }
@@ -603,11 +606,6 @@ mod avx2 {
         let mut out = [0f32; 8];
         unsafe { _mm256_storeu_ps(out.as_mut_ptr(), v) };
         out
-    }
-
-    #[inline(always)]
-    pub(super) unsafe fn to_f32x8(v: __m256) -> f32x8 {
-        f32x8::from(unsafe { store(v) })
     }
 
     // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
@@ -719,7 +717,7 @@ mod avx2 {
     /// ([`super::Vec8`]). Its operations are only reached from [`woop8`] below and from the
     /// AVX2 and AVX-512 queries, which run only where AVX2 is present.
     #[derive(Clone, Copy)]
-    pub struct M256(__m256);
+    pub struct M256(pub(super) __m256);
 
     m256_op!(M256, Add, add, _mm256_add_ps);
     m256_op!(M256, Sub, sub, _mm256_sub_ps);
@@ -860,22 +858,11 @@ mod avx2 {
     // single call where a closure of theirs (compiled without AVX) uses it
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn woop8(
-        r: &WoopRay8,
-        rel: &[f32x4; 9],
-        j: usize,
-    ) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    pub unsafe fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> super::Woop8<M256> {
         unsafe {
             let rel = std::array::from_fn(|c| M256(_mm256_set1_ps(rel[c].as_array()[j])));
             let s = |v: &f32x8| M256(ld(v.as_array()));
-            let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
-            (
-                ok,
-                to_f32x8(t.0),
-                to_f32x8(v.0),
-                to_f32x8(w.0),
-                to_f32x8(det.0),
-            )
+            woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz))
         }
     }
 }
@@ -890,7 +877,7 @@ mod avx512 {
 
     use super::super::node::{Node, NodeRay8};
     use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
-    use super::avx2::{ld, store, to_f32x8};
+    use super::avx2::{M256, ld, store};
 
     // `target_feature` (not `inline(always)`): inlined into the AVX-512 queries, and a
     // single call where a closure of theirs (compiled without AVX-512) uses it
@@ -972,22 +959,12 @@ mod avx512 {
     // `target_feature` (not `inline(always)`): as above
     #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
     #[inline]
-    pub unsafe fn woop8(
-        r: &WoopRay8,
-        rel: &[f32x4; 9],
-        j: usize,
-    ) -> (u32, f32x8, f32x8, f32x8, f32x8) {
+    pub unsafe fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> super::Woop8<M256> {
         unsafe {
             let rel = std::array::from_fn(|c| M256k(_mm256_set1_ps(rel[c].as_array()[j])));
             let s = |v: &f32x8| M256k(ld(v.as_array()));
             let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
-            (
-                ok,
-                to_f32x8(t.0),
-                to_f32x8(v.0),
-                to_f32x8(w.0),
-                to_f32x8(det.0),
-            )
+            (ok, M256(t.0), M256(v.0), M256(w.0), M256(det.0))
         }
     }
 }

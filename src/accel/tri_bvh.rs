@@ -4,11 +4,11 @@ use std::time::Instant;
 
 use glam::Vec3;
 use rayon::prelude::*;
-use wide::{f32x4, f32x8};
+use wide::f32x4;
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
-use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
+use super::node::{CULL_MARGIN, EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
@@ -227,6 +227,58 @@ fn accept<F: HitFilter>(
     false
 }
 
+/// Closest-hit state of a packet's 8 lanes, SoA: the 8-lane leaf test reads and writes
+/// each field with one vector load and store (lane by lane stores followed by a vector
+/// load make the load wait for them).
+struct PacketBest {
+    t: [f32; PACKET_LANES],
+    /// `f32::from_bits(prim)`, so that the lanes move with the f32 selects
+    /// (`u32::MAX` = no hit yet).
+    prim: [f32; PACKET_LANES],
+    u: [f32; PACKET_LANES],
+    v: [f32; PACKET_LANES],
+    /// Lanes with a hit (`prim != u32::MAX`).
+    hit: u32,
+}
+
+impl PacketBest {
+    #[inline(always)]
+    fn new(rays: &RayPacket) -> Self {
+        PacketBest {
+            t: rays.t_max,
+            prim: [f32::from_bits(u32::MAX); PACKET_LANES],
+            u: [0.0; PACKET_LANES],
+            v: [0.0; PACKET_LANES],
+            hit: 0,
+        }
+    }
+    #[inline(always)]
+    fn lane(&self, l: usize) -> Closest {
+        Closest {
+            t: self.t[l],
+            prim: self.prim[l].to_bits(),
+            u: self.u[l],
+            v: self.v[l],
+        }
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, l: usize, c: &Closest) {
+        self.t[l] = c.t;
+        self.prim[l] = f32::from_bits(c.prim);
+        self.u[l] = c.u;
+        self.v[l] = c.v;
+        if c.prim != u32::MAX {
+            self.hit |= 1 << l;
+        }
+    }
+}
+
+/// `a` with the lanes of `bits` from `new` (one vector load and store).
+#[inline(always)]
+fn set_lanes<V: Vec8>(a: &mut [f32; PACKET_LANES], new: V, bits: u32) {
+    *a = new.select(V::load(a), bits).store();
+}
+
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
 #[inline(always)]
 fn leaf_closest_packet<I: Isa, F: HitFilter>(
@@ -234,15 +286,14 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
     pw: &mut PacketWoop,
     rays: &RayPacket,
     lanes: u32,
-    best: &mut [Closest; PACKET_LANES],
+    best: &mut PacketBest,
     cull: &mut [f32; PACKET_LANES],
     filter: &F,
 ) {
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
             let rel = w8.relative(b);
-            let best_t = f32x8::from(std::array::from_fn::<f32, PACKET_LANES, _>(|l| best[l].t));
-            let tmin = f32x8::from(rays.t_min);
+            let tmin = I::V8::load(&rays.t_min);
             let mut changed = 0u32;
             for j in 0..4 {
                 let prim = b.prim[j];
@@ -253,24 +304,51 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                 if ok == 0 {
                     continue;
                 }
-                let mut m = ok & lanes & (t.simd_gt(tmin) & t.simd_le(best_t)).to_bitmask();
+                let bt = I::V8::load(&best.t);
+                let m = ok & lanes & t.gt(tmin) & bt.ge(t);
                 if m == 0 {
                     continue;
                 }
-                let (ta, va, wa, da) = (t.to_array(), v.to_array(), w.to_array(), det.to_array());
-                while m != 0 {
-                    let l = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    if accept(&mut best[l], ta[l], prim, va[l], wa[l], da[l], filter) {
-                        changed |= 1 << l;
+                if F::ACCEPTS_ALL {
+                    // `accept` on all lanes at once: a smaller `t`, or on equal `t` (rare,
+                    // lane by lane) a smaller prim than an earlier hit's
+                    let mut better = m & t.lt(bt);
+                    let mut tie = m & !better & best.hit;
+                    while tie != 0 {
+                        let l = tie.trailing_zeros() as usize;
+                        tie &= tie - 1;
+                        if prim < best.prim[l].to_bits() {
+                            better |= 1 << l;
+                        }
+                    }
+                    if better == 0 {
+                        continue;
+                    }
+                    // the divisions of `accept`, 8 at once (same bits per lane)
+                    set_lanes(&mut best.t, t, better);
+                    set_lanes(&mut best.prim, I::V8::splat(f32::from_bits(prim)), better);
+                    set_lanes(&mut best.u, v / det, better);
+                    set_lanes(&mut best.v, w / det, better);
+                    best.hit |= better;
+                    changed |= better;
+                } else {
+                    let (ta, va, wa, da) = (t.store(), v.store(), w.store(), det.store());
+                    let mut m = m;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        let mut c = best.lane(l);
+                        if accept(&mut c, ta[l], prim, va[l], wa[l], da[l], filter) {
+                            best.set_lane(l, &c);
+                            changed |= 1 << l;
+                        }
                     }
                 }
             }
-            // the other lanes keep `cull[l] == cull_of(best[l].t)`
-            while changed != 0 {
-                let l = changed.trailing_zeros() as usize;
-                changed &= changed - 1;
-                cull[l] = cull_of(best[l].t);
+            // the other lanes keep `cull[l] == cull_of(best.t[l])`; `cull_of` 8 at once
+            if changed != 0 {
+                let bt = I::V8::load(&best.t);
+                set_lanes(cull, bt + bt.abs() * I::V8::splat(CULL_MARGIN), changed);
             }
         }
         _ => {
@@ -278,7 +356,9 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                cull[l] = leaf_closest(b, &pw.lane(rays, l), rays.t_min[l], &mut best[l], filter);
+                let mut c = best.lane(l);
+                cull[l] = leaf_closest(b, &pw.lane(rays, l), rays.t_min[l], &mut c, filter);
+                best.set_lane(l, &c);
             }
         }
     }
@@ -298,19 +378,19 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
             let rel = w8.relative(b);
-            let tmin = f32x8::from(rays.t_min);
-            let tmax = f32x8::from(rays.t_max);
+            let tmin = I::V8::load(&rays.t_min);
+            let tmax = I::V8::load(&rays.t_max);
             for j in 0..4 {
                 let prim = b.prim[j];
                 if prim == u32::MAX {
                     break;
                 }
                 let (ok, t, v, w, det) = I::woop8(w8, &rel, j);
-                let found = ok & lanes & !hit & (t.simd_gt(tmin) & t.simd_lt(tmax)).to_bitmask();
+                let found = ok & lanes & !hit & t.gt(tmin) & t.lt(tmax);
                 if F::ACCEPTS_ALL {
                     hit |= found;
                 } else if found != 0 {
-                    let (va, wa, da) = (v.to_array(), w.to_array(), det.to_array());
+                    let (va, wa, da) = (v.store(), w.store(), det.store());
                     let mut m = found;
                     while m != 0 {
                         let l = m.trailing_zeros() as usize;
@@ -526,8 +606,7 @@ impl TriangleBvh {
             return;
         }
         let mut pw: Option<PacketWoop> = None;
-        let mut best: [Closest; PACKET_LANES] =
-            std::array::from_fn(|l| Closest::new(rays.t_max[l]));
+        let mut best = PacketBest::new(rays);
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups::<I>(rays, active) {
             let pr = PacketRays::new_with::<I>(rays, group, o);
@@ -552,19 +631,23 @@ impl TriangleBvh {
         }
         // selects, not branches (whether a lane hit is data, often mispredicted); one pass
         // over all lanes when all are active (camera packets)
-        let mut store = |l: usize| {
-            let h = &best[l];
-            let hit = h.prim != u32::MAX;
-            hits.t[l] = if hit { h.t } else { f32::INFINITY };
-            hits.prim[l] = h.prim;
-            hits.u[l] = if hit { h.u } else { 0.0 };
-            hits.v[l] = if hit { h.v } else { 0.0 };
-        };
         if active == (1 << PACKET_LANES) - 1 {
-            for l in 0..PACKET_LANES {
-                store(l);
-            }
+            // a lane without a hit has prim `u32::MAX` and `u`, `v` still 0
+            hits.t = I::V8::load(&best.t)
+                .select(I::V8::splat(f32::INFINITY), best.hit)
+                .store();
+            hits.prim = best.prim.map(f32::to_bits);
+            hits.u = best.u;
+            hits.v = best.v;
         } else {
+            let mut store = |l: usize| {
+                let h = best.lane(l);
+                let hit = h.prim != u32::MAX;
+                hits.t[l] = if hit { h.t } else { f32::INFINITY };
+                hits.prim[l] = h.prim;
+                hits.u[l] = if hit { h.u } else { 0.0 };
+                hits.v[l] = if hit { h.v } else { 0.0 };
+            };
             let mut m = active;
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
@@ -660,8 +743,7 @@ impl TriangleBvh {
         Counting::take();
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         let mut pw: Option<PacketWoop> = None;
-        let mut best: [Closest; PACKET_LANES] =
-            std::array::from_fn(|l| Closest::new(rays.t_max[l]));
+        let mut best = PacketBest::new(rays);
         for (group, o) in octant_groups::<Counting>(rays, active) {
             let pr = PacketRays::new_with::<Counting>(rays, group, o);
             if any_hit {
