@@ -357,21 +357,11 @@ impl PacketRays {
     /// [`PacketRays::new`] computed in the lanes of `I` (same operations, same values).
     #[inline(always)]
     pub fn new_with<I: Isa>(rays: &RayPacket, lanes: u32, oct: u8) -> Self {
-        let mut near = [0; 3];
-        let mut far = [0; 3];
-        for a in 0..3 {
-            let neg = oct & (1 << a) != 0;
-            near[a] = if neg { 3 + a } else { a };
-            far[a] = if neg { a } else { 3 + a };
-        }
-        // (no closures and no `array::map` on the lanes of `I`: a part left out of line
-        // would be compiled for the baseline target)
-        let splat = I::V8::splat;
+        let (near, far) = near_far(oct);
         let dir = load3::<I::V8>(&rays.dir);
-        let o = load3::<I::V8>(&rays.origin);
-        let one = splat(1.0);
+        let one = I::V8::splat(1.0);
         let inv = [one / dir[0], one / dir[1], one / dir[2]];
-        let far_scale = splat(FAR_SCALE);
+        let far_scale = I::V8::splat(FAR_SCALE);
         let inv_far = [inv[0] * far_scale, inv[1] * far_scale, inv[2] * far_scale];
         let r8 = NodeRay8 {
             o: rays.origin.map(f32x8::from),
@@ -381,88 +371,130 @@ impl PacketRays {
             far,
             tmin: f32x8::from(rays.t_min),
         };
-        // The tests run over all 8 lanes and count for `lanes` only: an inactive lane's
-        // result is ignored (an earlier form copied the first active lane into the
-        // inactive ones, which gives the same outcome).
-        let f = lanes.trailing_zeros() as usize;
-        let all = |bits: u32| (bits | !lanes) & 0xff == 0xff;
-        // coherence: cos^2 of the angle to the first lane, without square roots
-        let d0 = [
-            splat(rays.dir[0][f]),
-            splat(rays.dir[1][f]),
-            splat(rays.dir[2][f]),
-        ];
-        let dot = dir[0] * d0[0] + dir[1] * d0[1] + dir[2] * d0[2];
-        let ll = dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2];
-        let l0 = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
-        let mut good = (dot * dot).ge(ll * l0 * splat(COHERENT_COS2)) & dot.gt(splat(0.0));
-        // one origin for all lanes (camera packets): its bounds are the origin itself
-        let mut same_origin = 0xff;
-        for a in 0..3 {
-            good &= o[a].finite() & inv[a].finite() & !inv[a].eq(splat(0.0));
-            same_origin &= o[a].eq(splat(rays.origin[a][f]));
+        PacketRays {
+            r8,
+            frustum: frustum_with::<I>(rays, lanes, oct),
         }
-        let same_origin = all(same_origin);
-        // the reductions run over full vectors: inactive lanes take lane `f`'s values
-        let full = lanes == (1 << PACKET_LANES) - 1;
-        let tm = I::V8::load(&rays.t_min);
-        let tmin = if all(tm.eq(splat(rays.t_min[f]))) {
-            rays.t_min[f]
-        } else {
-            fill_lanes(tm, lanes, f).hmin()
-        };
-        let ok = lanes.count_ones() > SWITCH_LANES && all(good) && !tmin.is_nan();
-        let frustum = if ok {
-            let mut o_near = [f32x4::ZERO; 3];
-            let mut o_far = [f32x4::ZERO; 3];
-            let mut imin = [f32x4::ZERO; 3];
-            let mut imax = [f32x4::ZERO; 3];
-            for a in 0..3 {
-                let (omin, omax) = if same_origin {
-                    let v = rays.origin[a][f];
-                    (v, v)
+    }
+}
+
+/// The near and far plane indices of each axis for octant `oct`.
+#[inline(always)]
+fn near_far(oct: u8) -> ([usize; 3], [usize; 3]) {
+    let mut near = [0; 3];
+    let mut far = [0; 3];
+    for a in 0..3 {
+        let neg = oct & (1 << a) != 0;
+        near[a] = if neg { 3 + a } else { a };
+        far[a] = if neg { a } else { 3 + a };
+    }
+    (near, far)
+}
+
+/// Lane `l` of `rays` as a single ray ([`NodeRay::new`]).
+#[inline(always)]
+pub(crate) fn lane_ray(rays: &RayPacket, l: usize) -> NodeRay {
+    let g = |v: &[[f32; PACKET_LANES]; 3]| glam::Vec3::new(v[0][l], v[1][l], v[2][l]);
+    NodeRay::new(g(&rays.origin), g(&rays.dir), rays.t_min[l])
+}
+
+/// The frustum of lanes `lanes` of `rays` (all of octant `oct`), computed in the lanes of
+/// `I`; `None` unless they are coherent enough for frustum traversal.
+#[inline(always)]
+pub(crate) fn frustum_with<I: Isa>(rays: &RayPacket, lanes: u32, oct: u8) -> Option<Frustum> {
+    let (near, far) = near_far(oct);
+    // (no closures and no `array::map` on the lanes of `I`: a part left out of line
+    // would be compiled for the baseline target)
+    let splat = I::V8::splat;
+    let dir = load3::<I::V8>(&rays.dir);
+    let o = load3::<I::V8>(&rays.origin);
+    let one = splat(1.0);
+    let inv = [one / dir[0], one / dir[1], one / dir[2]];
+    // The tests run over all 8 lanes and count for `lanes` only: an inactive lane's
+    // result is ignored (an earlier form copied the first active lane into the
+    // inactive ones, which gives the same outcome).
+    let f = lanes.trailing_zeros() as usize;
+    let all = |bits: u32| (bits | !lanes) & 0xff == 0xff;
+    // coherence: cos^2 of the angle to the first lane, without square roots
+    let d0 = [
+        splat(rays.dir[0][f]),
+        splat(rays.dir[1][f]),
+        splat(rays.dir[2][f]),
+    ];
+    let dot = dir[0] * d0[0] + dir[1] * d0[1] + dir[2] * d0[2];
+    let ll = dir[0] * dir[0] + dir[1] * dir[1] + dir[2] * dir[2];
+    let l0 = d0[0] * d0[0] + d0[1] * d0[1] + d0[2] * d0[2];
+    let mut good = (dot * dot).ge(ll * l0 * splat(COHERENT_COS2)) & dot.gt(splat(0.0));
+    // one origin for all lanes (camera packets): its bounds are the origin itself
+    let mut same_origin = 0xff;
+    for a in 0..3 {
+        good &= o[a].finite() & inv[a].finite() & !inv[a].eq(splat(0.0));
+        same_origin &= o[a].eq(splat(rays.origin[a][f]));
+    }
+    let same_origin = all(same_origin);
+    // the reductions run over full vectors: inactive lanes take lane `f`'s values
+    let full = lanes == (1 << PACKET_LANES) - 1;
+    let tm = I::V8::load(&rays.t_min);
+    let tmin = if all(tm.eq(splat(rays.t_min[f]))) {
+        rays.t_min[f]
+    } else {
+        fill_lanes(tm, lanes, f).hmin()
+    };
+    let ok = lanes.count_ones() > SWITCH_LANES && all(good) && !tmin.is_nan();
+    if ok {
+        let mut o_near = [f32x4::ZERO; 3];
+        let mut o_far = [f32x4::ZERO; 3];
+        let mut imin = [f32x4::ZERO; 3];
+        let mut imax = [f32x4::ZERO; 3];
+        for a in 0..3 {
+            let (omin, omax) = if same_origin {
+                let v = rays.origin[a][f];
+                (v, v)
+            } else {
+                let v = if full {
+                    o[a]
                 } else {
-                    let v = if full {
-                        o[a]
-                    } else {
-                        fill_lanes(o[a], lanes, f)
-                    };
-                    (v.hmin(), v.hmax())
+                    fill_lanes(o[a], lanes, f)
                 };
-                let neg = oct & (1 << a) != 0;
-                o_near[a] = f32x4::splat(if neg { omin } else { omax });
-                o_far[a] = f32x4::splat(if neg { omax } else { omin });
-                let i = if full {
-                    inv[a]
-                } else {
-                    fill_lanes(inv[a], lanes, f)
-                };
-                imin[a] = f32x4::splat(i.hmin());
-                imax[a] = f32x4::splat(i.hmax());
-            }
-            Some(Frustum {
-                near,
-                far,
-                o_near,
-                o_far,
-                imin,
-                imax,
-                tmin: f32x4::splat(tmin),
-            })
-        } else {
-            None
-        };
-        PacketRays { r8, frustum }
+                (v.hmin(), v.hmax())
+            };
+            let neg = oct & (1 << a) != 0;
+            o_near[a] = f32x4::splat(if neg { omin } else { omax });
+            o_far[a] = f32x4::splat(if neg { omax } else { omin });
+            let i = if full {
+                inv[a]
+            } else {
+                fill_lanes(inv[a], lanes, f)
+            };
+            imin[a] = f32x4::splat(i.hmin());
+            imax[a] = f32x4::splat(i.hmax());
+        }
+        Some(Frustum {
+            near,
+            far,
+            o_near,
+            o_far,
+            imin,
+            imax,
+            tmin: f32x4::splat(tmin),
+        })
+    } else {
+        None
     }
 }
 
 /// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back), in
 /// closest-hit order, or with `ANY_HIT` in the any-hit order of [`traverse_with`].
 #[inline(always)]
-fn single_lanes<I: Isa, const ANY_HIT: bool, L: FnMut(u32, u32, &mut [f32; PACKET_LANES])>(
+fn single_lanes<
+    I: Isa,
+    const ANY_HIT: bool,
+    S: Fn(usize) -> NodeRay,
+    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
+>(
     nodes: &[Node],
     start: u32,
-    pr: &PacketRays,
+    single: &S,
     lanes: u32,
     cull: &mut [f32; PACKET_LANES],
     leaf: &mut L,
@@ -472,7 +504,7 @@ fn single_lanes<I: Isa, const ANY_HIT: bool, L: FnMut(u32, u32, &mut [f32; PACKE
         let l = m.trailing_zeros() as usize;
         m &= m - 1;
         let mut c = cull[l];
-        let nr = pr.single(l);
+        let nr = single(l);
         if ANY_HIT {
             lane_traverse::<I, false, L>(nodes, start, &nr, l, &mut c, cull, leaf);
         } else {
@@ -489,18 +521,19 @@ fn single_lanes<I: Isa, const ANY_HIT: bool, L: FnMut(u32, u32, &mut [f32; PACKE
 fn single_lanes_outlined<
     I: Isa,
     const ANY_HIT: bool,
+    S: Fn(usize) -> NodeRay,
     L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
 >(
     nodes: &[Node],
     start: u32,
-    pr: &PacketRays,
+    single: &S,
     lanes: u32,
     cull: &mut [f32; PACKET_LANES],
     leaf: &mut L,
 ) {
     I::outlined(
         #[inline(always)]
-        || single_lanes::<I, ANY_HIT, L>(nodes, start, pr, lanes, cull, leaf),
+        || single_lanes::<I, ANY_HIT, S, L>(nodes, start, single, lanes, cull, leaf),
     )
 }
 
@@ -601,13 +634,46 @@ pub(crate) fn traverse_packet_with<
     pr: &PacketRays,
     lanes: u32,
     cull: &mut [f32; PACKET_LANES],
+    leaf: L,
+) {
+    traverse_frustum_with::<I, LEAVES_FIRST, _, L>(
+        nodes,
+        root,
+        pr.frustum.as_ref(),
+        if LANE_TEST { Some(&pr.r8) } else { None },
+        &|l| pr.single(l),
+        lanes,
+        cull,
+        leaf,
+    )
+}
+
+/// [`traverse_packet_with`] from the group's frustum (`None`: trace the lanes one by one),
+/// its lanes as single rays (`single(l)`) and, for the per-lane box test of leaf children
+/// (`LANE_TEST`), as 8 rays (`r8`; `None`: no lane test). Needs no [`PacketRays`], whose
+/// per-lane part costs a copy per packet.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn traverse_frustum_with<
+    I: Isa,
+    const LEAVES_FIRST: bool,
+    S: Fn(usize) -> NodeRay,
+    L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
+>(
+    nodes: &[Node],
+    root: u32,
+    frustum: Option<&Frustum>,
+    r8: Option<&NodeRay8>,
+    single: &S,
+    lanes: u32,
+    cull: &mut [f32; PACKET_LANES],
     mut leaf: L,
 ) {
     if root == EMPTY {
         return;
     }
-    let Some(fr) = &pr.frustum else {
-        single_lanes_outlined::<I, LEAVES_FIRST, L>(nodes, root, pr, lanes, cull, &mut leaf);
+    let Some(fr) = frustum else {
+        single_lanes_outlined::<I, LEAVES_FIRST, S, L>(nodes, root, single, lanes, cull, &mut leaf);
         return;
     };
     let mut alive = lanes;
@@ -636,8 +702,8 @@ pub(crate) fn traverse_packet_with<
                         let reach = I::V8::load(cull).ge(I::V8::splat(t));
                         let lm = lm & alive & reach;
                         if lm != 0 {
-                            single_lanes_outlined::<I, LEAVES_FIRST, L>(
-                                nodes, r, pr, lm, cull, &mut leaf,
+                            single_lanes_outlined::<I, LEAVES_FIRST, S, L>(
+                                nodes, r, single, lm, cull, &mut leaf,
                             );
                             alive &= !finished_lanes::<I>(cull);
                             if alive == 0 {
@@ -668,9 +734,9 @@ pub(crate) fn traverse_packet_with<
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
                 let child = node.child[i];
-                if LANE_TEST {
+                if let Some(r8) = r8 {
                     lms[i] = if child & LEAF_BIT != 0 {
-                        let lm = I::lanes_hit(&pr.r8, node, i, cull8.wide()) & alive;
+                        let lm = I::lanes_hit(r8, node, i, cull8.wide()) & alive;
                         if lm == 0 {
                             continue;
                         }
@@ -694,7 +760,7 @@ pub(crate) fn traverse_packet_with<
             if k == 0 {
                 break;
             }
-            let lanes_of = |i: usize| if LANE_TEST { lms[i] } else { alive };
+            let lanes_of = |i: usize| if r8.is_some() { lms[i] } else { alive };
             for &e in c[1..k].iter().rev() {
                 let i = (e & 7) as usize;
                 stack.push((node.child[i], tn[i], lanes_of(i)));

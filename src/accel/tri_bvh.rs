@@ -9,7 +9,10 @@ use wide::f32x4;
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
 use super::node::{CULL_MARGIN, EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
-use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
+use super::traverse::{
+    PacketRays, frustum_with, lane_ray, octant_groups, traverse_frustum_with, traverse_packet_with,
+    traverse_with,
+};
 use super::triangle::{TriBlock, WoopRay, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
 
@@ -609,11 +612,14 @@ impl TriangleBvh {
         let mut best = PacketBest::new(rays);
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups::<I>(rays, active) {
-            let pr = PacketRays::new_with::<I>(rays, group, o);
-            traverse_packet_with::<I, false, false, _>(
+            // the frustum alone: the leaves' triangle test decides which lanes hit (a per-lane
+            // box test of leaf children measured slower)
+            traverse_frustum_with::<I, false, _, _>(
                 &self.nodes,
                 self.root,
-                &pr,
+                frustum_with::<I>(rays, group, o).as_ref(),
+                None,
+                &|l| lane_ray(rays, l),
                 group,
                 &mut cull,
                 #[inline(always)]
@@ -667,11 +673,14 @@ impl TriangleBvh {
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         let mut result = 0u32;
         for (group, o) in octant_groups::<I>(rays, active) {
-            let pr = PacketRays::new_with::<I>(rays, group, o);
-            traverse_packet_with::<I, false, true, _>(
+            // the frustum alone: the leaves' triangle test decides which lanes hit (a per-lane
+            // box test of leaf children measured slower)
+            traverse_frustum_with::<I, true, _, _>(
                 &self.nodes,
                 self.root,
-                &pr,
+                frustum_with::<I>(rays, group, o).as_ref(),
+                None,
+                &|l| lane_ray(rays, l),
                 group,
                 &mut cull,
                 #[inline(always)]
