@@ -67,8 +67,11 @@ fn prefetch(nodes: &[Node], r: u32) {
     let _ = (nodes, r);
 }
 
-/// Lanes at or below which a packet continues as single rays.
-pub(crate) const SWITCH_LANES: u32 = 2;
+/// Lanes at or below which a packet continues as single rays. 1 (a lone ray is tighter than
+/// the 8-lane frustum) measured fewer instructions than 2 or 3 for occluded8 at 1080p:
+/// terrain -2.3 %, soup -2.9 %, bunny -1.3 %, Sponza -0.6 % against 2 (closest-hit packets
+/// never drop lanes).
+pub(crate) const SWITCH_LANES: u32 = 1;
 
 /// `per_octant!(octant, loop_fn::<I, L>(args))`: calls the copy of `loop_fn` whose const
 /// octant parameter is `octant` (0 to 7).
