@@ -237,23 +237,27 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 cur = node.child[near];
                 continue;
             }
-            // nearest first, by integer keys (entries within a few ulps may come in slot
-            // order: the results do not depend on the order)
-            let mut c = [0u32; WIDTH];
+            let mut c = [(0f32, 0u32); WIDTH];
             let mut k = 0;
             let mut m = mask;
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
-                insert_key(&mut c, k, child_key(tn[i], i));
+                // insertion into ascending order
+                let e = (tn[i], node.child[i]);
+                let mut j = k;
+                while j > 0 && c[j - 1].0 > e.0 {
+                    c[j] = c[j - 1];
+                    j -= 1;
+                }
+                c[j] = e;
                 k += 1;
             }
-            for &e in c[1..k].iter().rev() {
-                let i = (e & 7) as usize;
-                prefetch(nodes, node.child[i]);
-                stack.push((node.child[i], tn[i]));
+            for e in c[1..k].iter().rev() {
+                prefetch(nodes, e.1);
+                stack.push((e.1, e.0));
             }
-            cur = node.child[(c[0] & 7) as usize];
+            cur = c[0].1;
         }
         // pop, culling entries behind the current closest hit
         loop {
