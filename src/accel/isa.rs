@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 
 use wide::{f32x4, f32x8};
 
-use super::node::{Frustum, Node, NodeRay, NodeRay8, WIDTH, child_key, flat};
+use super::node::{CULL_MARGIN, Frustum, Node, NodeRay, NodeRay8, WIDTH, child_key, flat};
 use super::traverse::lane_mask;
 use super::triangle::{WoopRay8, woop8};
 
@@ -188,6 +188,11 @@ pub(crate) trait Vec8:
         f32x8::from(self.store())
     }
     fn abs(self) -> Self;
+    /// [`cull_of`](super::node::cull_of) of each lane (same operations).
+    #[inline(always)]
+    fn cull_of(self) -> Self {
+        self + self.abs() * Self::splat(CULL_MARGIN)
+    }
     fn eq(self, o: Self) -> u32;
     fn ge(self, o: Self) -> u32;
     fn gt(self, o: Self) -> u32;

@@ -46,7 +46,7 @@ pub(crate) fn refresh_culls(cull: &mut [f32], t_max: &[f32], lanes: u32) {
 /// The bits of `x` as an integer that orders like `x` (for non-NaN `x`): negative values
 /// have all bits flipped, the others the sign bit (branch-free).
 #[inline(always)]
-pub(crate) fn ordered_bits(x: f32) -> u32 {
+fn ordered_bits(x: f32) -> u32 {
     let b = x.to_bits();
     b ^ (((b as i32) >> 31) as u32 | 0x8000_0000)
 }

@@ -396,9 +396,10 @@ impl PacketRays {
             far,
             tmin: f32x8::from(rays.t_min),
         };
+        let o = load3::<I::V8>(&rays.origin);
         PacketRays {
             r8,
-            frustum: frustum_with::<I>(rays, lanes, oct),
+            frustum: frustum_of::<I>(rays, lanes, oct, &dir, &o, &inv),
         }
     }
 }
@@ -427,14 +428,28 @@ pub(crate) fn lane_ray(rays: &RayPacket, l: usize) -> NodeRay {
 /// `I`; `None` unless they are coherent enough for frustum traversal.
 #[inline(always)]
 pub(crate) fn frustum_with<I: Isa>(rays: &RayPacket, lanes: u32, oct: u8) -> Option<Frustum> {
+    let dir = load3::<I::V8>(&rays.dir);
+    let o = load3::<I::V8>(&rays.origin);
+    let one = I::V8::splat(1.0);
+    let inv = [one / dir[0], one / dir[1], one / dir[2]];
+    frustum_of::<I>(rays, lanes, oct, &dir, &o, &inv)
+}
+
+/// [`frustum_with`] from the lanes' directions, origins and reciprocal directions, already
+/// loaded (shared with [`PacketRays::new_with`], which needs them too).
+#[inline(always)]
+fn frustum_of<I: Isa>(
+    rays: &RayPacket,
+    lanes: u32,
+    oct: u8,
+    dir: &[I::V8; 3],
+    o: &[I::V8; 3],
+    inv: &[I::V8; 3],
+) -> Option<Frustum> {
     let (near, far) = near_far(oct);
     // (no closures and no `array::map` on the lanes of `I`: a part left out of line
     // would be compiled for the baseline target)
     let splat = I::V8::splat;
-    let dir = load3::<I::V8>(&rays.dir);
-    let o = load3::<I::V8>(&rays.origin);
-    let one = splat(1.0);
-    let inv = [one / dir[0], one / dir[1], one / dir[2]];
     // The tests run over all 8 lanes and count for `lanes` only: an inactive lane's
     // result is ignored (an earlier form copied the first active lane into the
     // inactive ones, which gives the same outcome).

@@ -8,7 +8,7 @@ use wide::f32x4;
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
-use super::node::{CULL_MARGIN, EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
+use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
     PacketRays, frustum_with, lane_ray, octant_groups, traverse_frustum_with, traverse_packet_with,
     traverse_with,
@@ -379,8 +379,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             }
             // the other lanes keep `cull[l] == cull_of(best.t[l])`; `cull_of` 8 at once
             if changed != 0 {
-                let bt = I::V8::load(&best.t);
-                set_lanes(cull, bt + bt.abs() * I::V8::splat(CULL_MARGIN), changed);
+                set_lanes(cull, I::V8::load(&best.t).cull_of(), changed);
             }
         }
         _ => {
