@@ -6,6 +6,9 @@
 #
 #   benches/compare-embree.sh [THREADS]        (default 2)
 #   ONLY=sponza,soup ROUNDS=3 benches/compare-embree.sh 2     (a subset of the meshes)
+#   CHRT="chrt -f 10" benches/compare-embree.sh 2     (both tracers at real-time priority, as root:
+#                                    on a shared or small guest, other tasks then cannot take a core
+#                                    mid-run; the same prefix runs both tracers)
 #
 # Needs (once): apt-get install -y libembree-dev && cp -r ../shared/anchors /tmp/anchors &&
 # /tmp/anchors/embree/build.sh   (shared/ is read-only, so the harness is built in a copy).
@@ -41,13 +44,14 @@ for entry in "${cams[@]}"; do
   if [ -z "$only" ] || [[ ",$only," == *",$name,"* ]]; then names+=("$name"); fi
 done
 rounds=${ROUNDS:-3}
+read -r -a prefix <<< "${CHRT:-}"
 for round in $(seq "$rounds"); do
   for entry in "${cams[@]}"; do
     IFS='|' read -r name mesh eye target vfov <<< "$entry"
     [[ " ${names[*]} " == *" $name "* ]] || continue
     cam=(--width 1920 --height 1080 --eye "$eye" --target "$target" --up 0,1,0 --vfov "$vfov" --threads "$threads" --repeat 5 --build-repeat 3)
-    "$feny" bench "$mesh" "${cam[@]}" > "$work/$name.feny.$round"
-    "$embree" "$mesh" "${cam[@]}" --quality medium --modes single,packet8,occluded1,occluded8 > "$work/$name.embree.$round" 2>/dev/null
+    "${prefix[@]}" "$feny" bench "$mesh" "${cam[@]}" > "$work/$name.feny.$round"
+    "${prefix[@]}" "$embree" "$mesh" "${cam[@]}" --quality medium --modes single,packet8,occluded1,occluded8 > "$work/$name.embree.$round" 2>/dev/null
   done
 done
 # Each tracer's best figure over the rounds (fastest build, highest throughput).
