@@ -351,9 +351,10 @@ pub(crate) trait Isa {
     /// minus exit distance, the exit clamped to `cull`), computed in vector lanes.
     fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]);
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
-    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// `OCT` must equal `fr.oct`.
+    fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
     /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
-    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
     /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
@@ -387,13 +388,13 @@ impl Isa for Sse2 {
         (mask, std::array::from_fn(|i| child_key(t[i] - f[i], i)))
     }
     #[inline(always)]
-    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        let (mask, t) = fr.hit(n, cull);
+    fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        let (mask, t) = fr.hit::<OCT>(n, cull);
         (mask, flat(t))
     }
     #[inline(always)]
-    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        let (mask, t, f) = fr.hit_span(n, cull);
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        let (mask, t, f) = fr.hit_span::<OCT>(n, cull);
         (mask, (flat(t), flat(f)))
     }
     #[inline(always)]
@@ -442,14 +443,14 @@ impl Isa for Counting {
         Sse2::node_hit_keys::<OCT>(nr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Self::count();
-        Sse2::frustum_hit(fr, n, cull)
+        Sse2::frustum_hit::<OCT>(fr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
         Self::count();
-        Sse2::frustum_hit_span(fr, n, cull)
+        Sse2::frustum_hit_span::<OCT>(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -485,14 +486,14 @@ impl Isa for Avx2 {
         unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull) }
     }
     #[inline(always)]
-    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: as above.
-        unsafe { avx2::frustum_hit(fr, n, cull) }
+        unsafe { avx2::frustum_hit::<OCT>(fr, n, cull) }
     }
     #[inline(always)]
-    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
         // SAFETY: as above.
-        unsafe { avx2::frustum_hit_span(fr, n, cull) }
+        unsafe { avx2::frustum_hit_span::<OCT>(fr, n, cull) }
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -542,12 +543,12 @@ impl Isa for Avx512 {
         Avx2::node_hit_keys::<OCT>(nr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        Avx2::frustum_hit(fr, n, cull)
+    fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+        Avx2::frustum_hit::<OCT>(fr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        Avx2::frustum_hit_span(fr, n, cull)
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        Avx2::frustum_hit_span::<OCT>(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -585,7 +586,9 @@ mod avx2 {
 
     use wide::{f32x4, f32x8};
 
-    use super::super::node::{FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH};
+    use super::super::node::{
+        FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH, far_plane, near_plane,
+    };
     use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
     use super::Span;
 
@@ -688,21 +691,30 @@ mod avx2 {
     // single call where a closure of theirs (compiled without AVX) uses it
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        let (mask, (tnear, _)) = unsafe { frustum_hit_span(fr, n, cull) };
+    pub unsafe fn frustum_hit<const OCT: u32>(
+        fr: &Frustum,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [f32; WIDTH]) {
+        let (mask, (tnear, _)) = unsafe { frustum_hit_span::<OCT>(fr, n, cull) };
         (mask, tnear)
     }
 
     // `target_feature` (not `inline(always)`): as above
     #[target_feature(enable = "avx2,fma")]
     #[inline]
-    pub unsafe fn frustum_hit_span(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+    pub unsafe fn frustum_hit_span<const OCT: u32>(
+        fr: &Frustum,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, Span) {
+        debug_assert_eq!(u32::from(fr.oct), OCT);
         unsafe {
             let mut tnear = splat_of(&fr.tmin);
             let mut tfar = _mm256_set1_ps(f32::INFINITY);
             for a in 0..3 {
-                let xn = _mm256_sub_ps(plane(n, fr.near[a]), splat_of(&fr.o_near[a]));
-                let xf = _mm256_sub_ps(plane(n, fr.far[a]), splat_of(&fr.o_far[a]));
+                let xn = _mm256_sub_ps(plane(n, near_plane::<OCT>(a)), splat_of(&fr.o_near[a]));
+                let xf = _mm256_sub_ps(plane(n, far_plane::<OCT>(a)), splat_of(&fr.o_far[a]));
                 let (imin, imax) = (splat_of(&fr.imin[a]), splat_of(&fr.imax[a]));
                 let lo = _mm256_min_ps(_mm256_mul_ps(xn, imin), _mm256_mul_ps(xn, imax));
                 let hi = _mm256_max_ps(_mm256_mul_ps(xf, imin), _mm256_mul_ps(xf, imax));

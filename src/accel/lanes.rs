@@ -26,7 +26,7 @@ use super::PACKET_LANES;
 use super::build::STACK_SIZE;
 use super::isa::Isa;
 use super::node::{EMPTY, LEAF_BIT, Node, WIDTH};
-use super::traverse::{PacketRays, Stack, lane_mask, traverse_with};
+use super::traverse::{PacketRays, Stack, frustum_hit_of, lane_mask, traverse_with};
 
 /// Lanes at or below which a node entry continues as single rays.
 pub(crate) const SWITCH_LANES: u32 = 2;
@@ -181,7 +181,7 @@ pub(crate) fn traverse_lanes<I: Isa, T: Tally, L: FnMut(u32, u32, &mut [f32; PAC
                 break;
             }
             let node = &nodes[cur as usize];
-            let (fm, tn) = I::frustum_hit(&fr, node, max_of(cull8, lanes));
+            let (fm, tn) = frustum_hit_of::<I>(&fr, node, max_of(cull8, lanes));
             let mut children = [(0f32, 0u32, 0u32, f32x8::ZERO); WIDTH];
             let mut k = 0;
             let mut m = fm;

@@ -253,14 +253,27 @@ impl NodeRay8 {
     }
 }
 
+/// The index in `Node::planes` of the near plane of axis `a` for rays of octant `OCT`.
+#[inline(always)]
+pub(crate) const fn near_plane<const OCT: u32>(a: usize) -> usize {
+    if OCT & (1 << a) != 0 { 3 + a } else { a }
+}
+
+/// The index in `Node::planes` of the far plane of axis `a` for rays of octant `OCT`.
+#[inline(always)]
+pub(crate) const fn far_plane<const OCT: u32>(a: usize) -> usize {
+    if OCT & (1 << a) != 0 { a } else { 3 + a }
+}
+
 /// Interval-arithmetic frustum of a group of rays of one octant (bounds of origins
 /// and of reciprocal directions), after the coherent traversal of Embree
 /// (Benthin et al. 2012) / Reshetov et al. 2005. Rejects a child box only when every
 /// ray's own (rounded) slab test would reject it, since IEEE rounding is monotonic.
 #[derive(Clone, Copy)]
 pub(crate) struct Frustum {
-    pub near: [usize; 3],
-    pub far: [usize; 3],
+    /// The rays' octant (bit `a` set for a negative `dir[a]`): the traversal runs the copy
+    /// of its loop with this octant's near and far planes known at compile time.
+    pub oct: u8,
     pub o_near: [f32x4; 3],
     pub o_far: [f32x4; 3],
     pub imin: [f32x4; 3],
@@ -271,15 +284,21 @@ pub(crate) struct Frustum {
 impl Frustum {
     /// Lower bounds of the entry distances and the mask of children that some ray may hit
     /// within `[t_min, cull]`.
+    /// `OCT` must equal `self.oct`.
     #[inline(always)]
-    pub fn hit(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
-        let (mask, tnear, _) = self.hit_span(n, cull);
+    pub fn hit<const OCT: u32>(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
+        let (mask, tnear, _) = self.hit_span::<OCT>(n, cull);
         (mask, tnear)
     }
 
     /// [`Self::hit`], also returning upper bounds of the exit distances (clamped to `cull`).
     #[inline(always)]
-    pub fn hit_span(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
+    pub fn hit_span<const OCT: u32>(
+        &self,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
+        debug_assert_eq!(u32::from(self.oct), OCT);
         let p = &n.planes;
         let mut mask = 0;
         let mut out = [f32x4::ZERO; HALVES];
@@ -288,8 +307,8 @@ impl Frustum {
             let mut tnear = self.tmin;
             let mut tfar = f32x4::splat(f32::INFINITY);
             for a in 0..3 {
-                let xn = p[self.near[a]][h] - self.o_near[a];
-                let xf = p[self.far[a]][h] - self.o_far[a];
+                let xn = p[near_plane::<OCT>(a)][h] - self.o_near[a];
+                let xf = p[far_plane::<OCT>(a)][h] - self.o_far[a];
                 let lo = (xn * self.imin[a]).fast_min(xn * self.imax[a]);
                 let hi = (xf * self.imin[a]).fast_max(xf * self.imax[a]);
                 tnear = lo.fast_max(tnear);

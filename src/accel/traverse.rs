@@ -10,7 +10,7 @@ use std::mem::MaybeUninit;
 use wide::{f32x4, f32x8};
 
 use super::build::STACK_SIZE;
-use super::isa::{Isa, Sse2, Vec8};
+use super::isa::{Isa, Span, Sse2, Vec8};
 use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, child_key};
 use super::{PACKET_LANES, RayPacket};
 
@@ -446,7 +446,6 @@ fn frustum_of<I: Isa>(
     o: &[I::V8; 3],
     inv: &[I::V8; 3],
 ) -> Option<Frustum> {
-    let (near, far) = near_far(oct);
     // (no closures and no `array::map` on the lanes of `I`: a part left out of line
     // would be compiled for the baseline target)
     let splat = I::V8::splat;
@@ -510,8 +509,7 @@ fn frustum_of<I: Isa>(
             imax[a] = f32x4::splat(i.hmax());
         }
         Some(Frustum {
-            near,
-            far,
+            oct,
             o_near,
             o_far,
             imin,
@@ -520,6 +518,37 @@ fn frustum_of<I: Isa>(
         })
     } else {
         None
+    }
+}
+
+/// [`Isa::frustum_hit`] for the frustum's octant chosen at run time (for loops not copied per
+/// octant).
+#[inline(always)]
+pub(crate) fn frustum_hit_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    match fr.oct {
+        0 => I::frustum_hit::<0>(fr, n, cull),
+        1 => I::frustum_hit::<1>(fr, n, cull),
+        2 => I::frustum_hit::<2>(fr, n, cull),
+        3 => I::frustum_hit::<3>(fr, n, cull),
+        4 => I::frustum_hit::<4>(fr, n, cull),
+        5 => I::frustum_hit::<5>(fr, n, cull),
+        6 => I::frustum_hit::<6>(fr, n, cull),
+        _ => I::frustum_hit::<7>(fr, n, cull),
+    }
+}
+
+/// [`Isa::frustum_hit_span`] for the frustum's octant chosen at run time.
+#[inline(always)]
+fn frustum_hit_span_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+    match fr.oct {
+        0 => I::frustum_hit_span::<0>(fr, n, cull),
+        1 => I::frustum_hit_span::<1>(fr, n, cull),
+        2 => I::frustum_hit_span::<2>(fr, n, cull),
+        3 => I::frustum_hit_span::<3>(fr, n, cull),
+        4 => I::frustum_hit_span::<4>(fr, n, cull),
+        5 => I::frustum_hit_span::<5>(fr, n, cull),
+        6 => I::frustum_hit_span::<6>(fr, n, cull),
+        _ => I::frustum_hit_span::<7>(fr, n, cull),
     }
 }
 
@@ -755,9 +784,9 @@ pub(crate) fn traverse_frustum_with<
             }
             let node = &nodes[cur as usize];
             let (fm, (tn, tf)) = if LEAVES_FIRST {
-                I::frustum_hit_span(fr, node, cmax)
+                frustum_hit_span_of::<I>(fr, node, cmax)
             } else {
-                let (fm, tn) = I::frustum_hit(fr, node, cmax);
+                let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
                 (fm, (tn, [0.0; WIDTH]))
             };
             if fm == 0 {
