@@ -710,12 +710,13 @@ mod avx2 {
     ) -> (u32, Span) {
         debug_assert_eq!(u32::from(fr.oct), OCT);
         unsafe {
-            let mut tnear = splat_of(&fr.tmin);
+            let mut tnear = _mm256_set1_ps(fr.tmin);
             let mut tfar = _mm256_set1_ps(f32::INFINITY);
             for a in 0..3 {
-                let xn = _mm256_sub_ps(plane(n, near_plane::<OCT>(a)), splat_of(&fr.o_near[a]));
-                let xf = _mm256_sub_ps(plane(n, far_plane::<OCT>(a)), splat_of(&fr.o_far[a]));
-                let (imin, imax) = (splat_of(&fr.imin[a]), splat_of(&fr.imax[a]));
+                let xn =
+                    _mm256_sub_ps(plane(n, near_plane::<OCT>(a)), _mm256_set1_ps(fr.o_near[a]));
+                let xf = _mm256_sub_ps(plane(n, far_plane::<OCT>(a)), _mm256_set1_ps(fr.o_far[a]));
+                let (imin, imax) = (_mm256_set1_ps(fr.imin[a]), _mm256_set1_ps(fr.imax[a]));
                 let lo = _mm256_min_ps(_mm256_mul_ps(xn, imin), _mm256_mul_ps(xn, imax));
                 let hi = _mm256_max_ps(_mm256_mul_ps(xf, imin), _mm256_mul_ps(xf, imax));
                 tnear = _mm256_max_ps(lo, tnear);

@@ -274,11 +274,13 @@ pub(crate) struct Frustum {
     /// The rays' octant (bit `a` set for a negative `dir[a]`): the traversal runs the copy
     /// of its loop with this octant's near and far planes known at compile time.
     pub oct: u8,
-    pub o_near: [f32x4; 3],
-    pub o_far: [f32x4; 3],
-    pub imin: [f32x4; 3],
-    pub imax: [f32x4; 3],
-    pub tmin: f32x4,
+    // scalars, broadcast by the kernels where they are used (stored as splats, each was
+    // broadcast twice per packet and stored twice as large)
+    pub o_near: [f32; 3],
+    pub o_far: [f32; 3],
+    pub imin: [f32; 3],
+    pub imax: [f32; 3],
+    pub tmin: f32,
 }
 
 impl Frustum {
@@ -304,13 +306,14 @@ impl Frustum {
         let mut out = [f32x4::ZERO; HALVES];
         let mut out_far = [f32x4::ZERO; HALVES];
         for h in 0..HALVES {
-            let mut tnear = self.tmin;
+            let mut tnear = f32x4::splat(self.tmin);
             let mut tfar = f32x4::splat(f32::INFINITY);
             for a in 0..3 {
-                let xn = p[near_plane::<OCT>(a)][h] - self.o_near[a];
-                let xf = p[far_plane::<OCT>(a)][h] - self.o_far[a];
-                let lo = (xn * self.imin[a]).fast_min(xn * self.imax[a]);
-                let hi = (xf * self.imin[a]).fast_max(xf * self.imax[a]);
+                let xn = p[near_plane::<OCT>(a)][h] - f32x4::splat(self.o_near[a]);
+                let xf = p[far_plane::<OCT>(a)][h] - f32x4::splat(self.o_far[a]);
+                let (imin, imax) = (f32x4::splat(self.imin[a]), f32x4::splat(self.imax[a]));
+                let lo = (xn * imin).fast_min(xn * imax);
+                let hi = (xf * imin).fast_max(xf * imax);
                 tnear = lo.fast_max(tnear);
                 tfar = hi.fast_min(tfar);
             }

@@ -7,7 +7,7 @@
 
 use std::mem::MaybeUninit;
 
-use wide::{f32x4, f32x8};
+use wide::f32x8;
 
 use super::build::STACK_SIZE;
 use super::isa::{Isa, Span, Sse2, Vec8};
@@ -481,10 +481,10 @@ fn frustum_of<I: Isa>(
     };
     let ok = lanes.count_ones() > SWITCH_LANES && all(good) && !tmin.is_nan();
     if ok {
-        let mut o_near = [f32x4::ZERO; 3];
-        let mut o_far = [f32x4::ZERO; 3];
-        let mut imin = [f32x4::ZERO; 3];
-        let mut imax = [f32x4::ZERO; 3];
+        let mut o_near = [0.0; 3];
+        let mut o_far = [0.0; 3];
+        let mut imin = [0.0; 3];
+        let mut imax = [0.0; 3];
         for a in 0..3 {
             let (omin, omax) = if same_origin {
                 let v = rays.origin[a][f];
@@ -498,15 +498,15 @@ fn frustum_of<I: Isa>(
                 (v.hmin(), v.hmax())
             };
             let neg = oct & (1 << a) != 0;
-            o_near[a] = f32x4::splat(if neg { omin } else { omax });
-            o_far[a] = f32x4::splat(if neg { omax } else { omin });
+            o_near[a] = if neg { omin } else { omax };
+            o_far[a] = if neg { omax } else { omin };
             let i = if full {
                 inv[a]
             } else {
                 fill_lanes(inv[a], lanes, f)
             };
-            imin[a] = f32x4::splat(i.hmin());
-            imax[a] = f32x4::splat(i.hmax());
+            imin[a] = i.hmin();
+            imax[a] = i.hmax();
         }
         Some(Frustum {
             oct,
@@ -514,7 +514,7 @@ fn frustum_of<I: Isa>(
             o_far,
             imin,
             imax,
-            tmin: f32x4::splat(tmin),
+            tmin,
         })
     } else {
         None
