@@ -253,45 +253,67 @@ impl NodeRay8 {
     }
 }
 
+/// The index in `Node::planes` of the near plane of axis `a` for rays of octant `OCT`.
+#[inline(always)]
+pub(crate) const fn near_plane<const OCT: u32>(a: usize) -> usize {
+    if OCT & (1 << a) != 0 { 3 + a } else { a }
+}
+
+/// The index in `Node::planes` of the far plane of axis `a` for rays of octant `OCT`.
+#[inline(always)]
+pub(crate) const fn far_plane<const OCT: u32>(a: usize) -> usize {
+    if OCT & (1 << a) != 0 { a } else { 3 + a }
+}
+
 /// Interval-arithmetic frustum of a group of rays of one octant (bounds of origins
 /// and of reciprocal directions), after the coherent traversal of Embree
 /// (Benthin et al. 2012) / Reshetov et al. 2005. Rejects a child box only when every
 /// ray's own (rounded) slab test would reject it, since IEEE rounding is monotonic.
 #[derive(Clone, Copy)]
 pub(crate) struct Frustum {
-    pub near: [usize; 3],
-    pub far: [usize; 3],
-    pub o_near: [f32x4; 3],
-    pub o_far: [f32x4; 3],
-    pub imin: [f32x4; 3],
-    pub imax: [f32x4; 3],
-    pub tmin: f32x4,
+    /// The rays' octant (bit `a` set for a negative `dir[a]`): the traversal runs the copy
+    /// of its loop with this octant's near and far planes known at compile time.
+    pub oct: u8,
+    // scalars, broadcast by the kernels where they are used (stored as splats, each was
+    // broadcast twice per packet and stored twice as large)
+    pub o_near: [f32; 3],
+    pub o_far: [f32; 3],
+    pub imin: [f32; 3],
+    pub imax: [f32; 3],
+    pub tmin: f32,
 }
 
 impl Frustum {
     /// Lower bounds of the entry distances and the mask of children that some ray may hit
     /// within `[t_min, cull]`.
+    /// `OCT` must equal `self.oct`.
     #[inline(always)]
-    pub fn hit(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
-        let (mask, tnear, _) = self.hit_span(n, cull);
+    pub fn hit<const OCT: u32>(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES]) {
+        let (mask, tnear, _) = self.hit_span::<OCT>(n, cull);
         (mask, tnear)
     }
 
     /// [`Self::hit`], also returning upper bounds of the exit distances (clamped to `cull`).
     #[inline(always)]
-    pub fn hit_span(&self, n: &Node, cull: f32) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
+    pub fn hit_span<const OCT: u32>(
+        &self,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
+        debug_assert_eq!(u32::from(self.oct), OCT);
         let p = &n.planes;
         let mut mask = 0;
         let mut out = [f32x4::ZERO; HALVES];
         let mut out_far = [f32x4::ZERO; HALVES];
         for h in 0..HALVES {
-            let mut tnear = self.tmin;
+            let mut tnear = f32x4::splat(self.tmin);
             let mut tfar = f32x4::splat(f32::INFINITY);
             for a in 0..3 {
-                let xn = p[self.near[a]][h] - self.o_near[a];
-                let xf = p[self.far[a]][h] - self.o_far[a];
-                let lo = (xn * self.imin[a]).fast_min(xn * self.imax[a]);
-                let hi = (xf * self.imin[a]).fast_max(xf * self.imax[a]);
+                let xn = p[near_plane::<OCT>(a)][h] - f32x4::splat(self.o_near[a]);
+                let xf = p[far_plane::<OCT>(a)][h] - f32x4::splat(self.o_far[a]);
+                let (imin, imax) = (f32x4::splat(self.imin[a]), f32x4::splat(self.imax[a]));
+                let lo = (xn * imin).fast_min(xn * imax);
+                let hi = (xf * imin).fast_max(xf * imax);
                 tnear = lo.fast_max(tnear);
                 tfar = hi.fast_min(tfar);
             }
