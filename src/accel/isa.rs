@@ -344,12 +344,20 @@ pub(crate) trait Isa {
     /// inlined would enlarge the loop's stack frame and spill its registers.
     fn outlined<R>(f: impl FnOnce() -> R) -> R;
     /// Single ray against the (up to 8) child boxes of `n` over `[t_min, cull]`, near/far
-    /// planes fixed for octant `OCT`: the hit mask and the entry distances.
-    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// planes fixed for octant `OCT`: the hit mask; the entry distances go to `tn` (the
+    /// caller's, kept across its loop, so that the 32-byte store lands in aligned memory).
+    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32, tn: &mut ChildLanes<f32>)
+    -> u32;
     /// [`Isa::node_hit`] for any-hit queries, which visit the children longest stretch of
     /// the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
-    /// minus exit distance, the exit clamped to `cull`), computed in vector lanes.
-    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]);
+    /// minus exit distance, the exit clamped to `cull`), computed in vector lanes, written to
+    /// `keys` (as `tn` of [`Isa::node_hit`]).
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32;
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
     /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
@@ -358,6 +366,21 @@ pub(crate) trait Isa {
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<Self::V8>;
+}
+
+/// One value per child of a node, 32-byte aligned: the box tests store their vector
+/// results here and the traversal reads them back per child. Aligned, the 32-byte store can
+/// never be split across cache lines or pages (a split store makes the reads wait for it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct ChildLanes<T>(pub [T; WIDTH]);
+
+impl<T> std::ops::Deref for ChildLanes<T> {
+    type Target = [T; WIDTH];
+    #[inline(always)]
+    fn deref(&self) -> &[T; WIDTH] {
+        &self.0
+    }
 }
 
 /// The 8-lane triangle test's hit mask and `t`, `v`, `w`, `det` per lane.
@@ -376,15 +399,27 @@ impl Isa for Sse2 {
         outlined_plain(f)
     }
     #[inline(always)]
-    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    fn node_hit<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        tn: &mut ChildLanes<f32>,
+    ) -> u32 {
         let (mask, t) = nr.hit_oct::<OCT>(n, cull);
-        (mask, flat(t))
+        *tn = ChildLanes(flat(t));
+        mask
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
         let (mask, t, f) = nr.hit_oct_span::<OCT>(n, cull);
         let (t, f) = (flat(t), flat(f));
-        (mask, std::array::from_fn(|i| child_key(t[i] - f[i], i)))
+        *keys = ChildLanes(std::array::from_fn(|i| child_key(t[i] - f[i], i)));
+        mask
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -432,14 +467,24 @@ impl Isa for Counting {
         outlined_plain(f)
     }
     #[inline(always)]
-    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    fn node_hit<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        tn: &mut ChildLanes<f32>,
+    ) -> u32 {
         Self::count();
-        Sse2::node_hit::<OCT>(nr, n, cull)
+        Sse2::node_hit::<OCT>(nr, n, cull, tn)
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
         Self::count();
-        Sse2::node_hit_keys::<OCT>(nr, n, cull)
+        Sse2::node_hit_keys::<OCT>(nr, n, cull, keys)
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -475,14 +520,24 @@ impl Isa for Avx2 {
         unsafe { outlined_avx2(f) }
     }
     #[inline(always)]
-    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
+    fn node_hit<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        tn: &mut ChildLanes<f32>,
+    ) -> u32 {
         // SAFETY: see the type's comment (AVX2 is present whenever this runs).
-        unsafe { avx2::node_hit::<OCT>(nr, n, cull) }
+        unsafe { avx2::node_hit::<OCT>(nr, n, cull, tn) }
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
         // SAFETY: as above.
-        unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull) }
+        unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull, keys) }
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -534,12 +589,22 @@ impl Isa for Avx512 {
     }
     // the box tests are the AVX2 ones (see the type's comment)
     #[inline(always)]
-    fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-        Avx2::node_hit::<OCT>(nr, n, cull)
+    fn node_hit<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        tn: &mut ChildLanes<f32>,
+    ) -> u32 {
+        Avx2::node_hit::<OCT>(nr, n, cull, tn)
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32) -> (u32, [u32; WIDTH]) {
-        Avx2::node_hit_keys::<OCT>(nr, n, cull)
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
+        Avx2::node_hit_keys::<OCT>(nr, n, cull, keys)
     }
     #[inline(always)]
     fn frustum_hit(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -623,9 +688,12 @@ mod avx2 {
         nr: &NodeRay,
         n: &Node,
         cull: f32,
-    ) -> (u32, [f32; WIDTH]) {
+        tn: &mut super::ChildLanes<f32>,
+    ) -> u32 {
         let (mask, tnear, _) = unsafe { node_span::<OCT>(nr, n, cull) };
-        (mask, unsafe { store(tnear) })
+        // SAFETY: `ChildLanes` is 32-byte aligned and holds 8 floats.
+        unsafe { _mm256_store_ps(tn.0.as_mut_ptr(), tnear) };
+        mask
     }
 
     // `target_feature` (not `inline(always)`): as above
@@ -635,7 +703,8 @@ mod avx2 {
         nr: &NodeRay,
         n: &Node,
         cull: f32,
-    ) -> (u32, [u32; WIDTH]) {
+        keys: &mut super::ChildLanes<u32>,
+    ) -> u32 {
         unsafe {
             let (mask, tnear, tfar) = node_span::<OCT>(nr, n, cull);
             // `child_key` in the lanes: ordered bits of `tn - tf`, low 3 bits the slot
@@ -645,9 +714,9 @@ mod avx2 {
                 _mm256_and_si256(_mm256_xor_si256(b, flip), _mm256_set1_epi32(!7)),
                 _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
             );
-            let mut out = [0u32; WIDTH];
-            _mm256_storeu_si256(out.as_mut_ptr() as *mut __m256i, key);
-            (mask, out)
+            // `ChildLanes` is 32-byte aligned and holds 8 u32
+            _mm256_store_si256(keys.0.as_mut_ptr() as *mut __m256i, key);
+            mask
         }
     }
 

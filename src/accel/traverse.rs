@@ -10,13 +10,19 @@ use std::mem::MaybeUninit;
 use wide::{f32x4, f32x8};
 
 use super::build::STACK_SIZE;
-use super::isa::{Isa, Sse2, Vec8};
+use super::isa::{ChildLanes, Isa, Sse2, Vec8};
 use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, child_key};
 use super::{PACKET_LANES, RayPacket};
 
 /// Fixed-capacity traversal stack that costs nothing to create (no zeroing of the
 /// whole array per ray). The capacity is guaranteed by the bounded tree depth
 /// (see `build::STACK_SIZE`).
+///
+/// Cache-line aligned so that the query functions holding one realign their stack frame:
+/// the 32-byte spills of the per-ray constants are then 32-byte aligned. Unaligned, they sat
+/// wherever the caller's stack depth put them, and one straddling a 4 KiB page (a store split
+/// across two pages, reloaded at every node) cost occluded1 30-70 % on the teapot at 1 thread.
+#[repr(C, align(64))]
 pub(crate) struct Stack<T: Copy, const N: usize> {
     data: [MaybeUninit<T>; N],
     len: usize,
@@ -132,6 +138,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     mut leaf: L,
 ) {
     let mut stack: Stack<u32, STACK_SIZE> = Stack::new();
+    let mut keys = ChildLanes([0u32; WIDTH]);
     let mut cur = start;
     loop {
         if cur & LEAF_BIT != 0 {
@@ -140,7 +147,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
         } else {
             let node = &nodes[cur as usize];
-            let (mask, keys) = I::node_hit_keys::<OCT>(nr, node, *cull);
+            let mask = I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys);
             let mut leaves = mask & node.leaf_mask;
             let inner = mask & !node.leaf_mask;
             if leaves != 0 {
@@ -210,6 +217,7 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     mut leaf: L,
 ) {
     let mut stack: Stack<(u32, f32), STACK_SIZE> = Stack::new();
+    let mut tn = ChildLanes([0f32; WIDTH]);
     let mut cur = start;
     loop {
         // descend
@@ -221,7 +229,7 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 break;
             }
             let node = &nodes[cur as usize];
-            let (mask, tn) = I::node_hit::<OCT>(nr, node, *cull);
+            let mask = I::node_hit::<OCT>(nr, node, *cull, &mut tn);
             if mask == 0 {
                 break;
             }
