@@ -376,6 +376,9 @@ pub(crate) trait Isa {
 #[repr(C, align(32))]
 pub(crate) struct ChildLanes<T>(pub [T; WIDTH]);
 
+// the AVX2 box tests write a whole 8-lane register into `ChildLanes` with one store
+const _: () = assert!(WIDTH == 8 && size_of::<ChildLanes<u32>>() == 32);
+
 impl<T> std::ops::Deref for ChildLanes<T> {
     type Target = [T; WIDTH];
     #[inline(always)]
