@@ -733,8 +733,8 @@ mod avx2 {
         n: &Node,
         cull: f32,
     ) -> (u32, __m256, __m256) {
-        let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
-        let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
+        let near = |a| near_plane(OCT, a);
+        let far = |a| far_plane(OCT, a);
         unsafe {
             let (ox, oy, oz) = (splat_of(&nr.o[0]), splat_of(&nr.o[1]), splat_of(&nr.o[2]));
             let t = |k: usize, o: __m256, inv: &f32x4| {
@@ -785,9 +785,8 @@ mod avx2 {
             let mut tnear = _mm256_set1_ps(fr.tmin);
             let mut tfar = _mm256_set1_ps(f32::INFINITY);
             for a in 0..3 {
-                let xn =
-                    _mm256_sub_ps(plane(n, near_plane::<OCT>(a)), _mm256_set1_ps(fr.o_near[a]));
-                let xf = _mm256_sub_ps(plane(n, far_plane::<OCT>(a)), _mm256_set1_ps(fr.o_far[a]));
+                let xn = _mm256_sub_ps(plane(n, near_plane(OCT, a)), _mm256_set1_ps(fr.o_near[a]));
+                let xf = _mm256_sub_ps(plane(n, far_plane(OCT, a)), _mm256_set1_ps(fr.o_far[a]));
                 let (imin, imax) = (_mm256_set1_ps(fr.imin[a]), _mm256_set1_ps(fr.imax[a]));
                 let lo = _mm256_min_ps(_mm256_mul_ps(xn, imin), _mm256_mul_ps(xn, imax));
                 let hi = _mm256_max_ps(_mm256_mul_ps(xf, imin), _mm256_mul_ps(xf, imax));

@@ -196,8 +196,8 @@ impl NodeRay {
         n: &Node,
         cull: f32,
     ) -> (u32, [f32x4; HALVES], [f32x4; HALVES]) {
-        let near = |a: usize| if OCT & (1 << a) != 0 { 3 + a } else { a };
-        let far = |a: usize| if OCT & (1 << a) != 0 { a } else { 3 + a };
+        let near = |a| near_plane(OCT, a);
+        let far = |a| far_plane(OCT, a);
         let p = &n.planes;
         let c = f32x4::splat(cull);
         let mut mask = 0;
@@ -253,16 +253,17 @@ impl NodeRay8 {
     }
 }
 
-/// The index in `Node::planes` of the near plane of axis `a` for rays of octant `OCT`.
+/// The index in `Node::planes` of the near plane of axis `a` for rays of octant `oct` (bit
+/// `a` set for a negative `dir[a]`); a constant where `oct` is one.
 #[inline(always)]
-pub(crate) const fn near_plane<const OCT: u32>(a: usize) -> usize {
-    if OCT & (1 << a) != 0 { 3 + a } else { a }
+pub(crate) const fn near_plane(oct: u32, a: usize) -> usize {
+    if oct & (1 << a) != 0 { 3 + a } else { a }
 }
 
-/// The index in `Node::planes` of the far plane of axis `a` for rays of octant `OCT`.
+/// The index in `Node::planes` of the far plane of axis `a` for rays of octant `oct`.
 #[inline(always)]
-pub(crate) const fn far_plane<const OCT: u32>(a: usize) -> usize {
-    if OCT & (1 << a) != 0 { a } else { 3 + a }
+pub(crate) const fn far_plane(oct: u32, a: usize) -> usize {
+    if oct & (1 << a) != 0 { a } else { 3 + a }
 }
 
 /// Interval-arithmetic frustum of a group of rays of one octant (bounds of origins
@@ -309,8 +310,8 @@ impl Frustum {
             let mut tnear = f32x4::splat(self.tmin);
             let mut tfar = f32x4::splat(f32::INFINITY);
             for a in 0..3 {
-                let xn = p[near_plane::<OCT>(a)][h] - f32x4::splat(self.o_near[a]);
-                let xf = p[far_plane::<OCT>(a)][h] - f32x4::splat(self.o_far[a]);
+                let xn = p[near_plane(OCT, a)][h] - f32x4::splat(self.o_near[a]);
+                let xf = p[far_plane(OCT, a)][h] - f32x4::splat(self.o_far[a]);
                 let (imin, imax) = (f32x4::splat(self.imin[a]), f32x4::splat(self.imax[a]));
                 let lo = (xn * imin).fast_min(xn * imax);
                 let hi = (xf * imin).fast_max(xf * imax);

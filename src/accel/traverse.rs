@@ -79,8 +79,8 @@ fn prefetch(nodes: &[Node], r: u32) {
 /// never drop lanes).
 pub(crate) const SWITCH_LANES: u32 = 1;
 
-/// `per_octant!(octant, loop_fn::<I, L>(args))`: calls the copy of `loop_fn` whose const
-/// octant parameter is `octant` (0 to 7).
+/// `per_octant!(octant, loop_fn::<I, L>(args))` or `per_octant!(octant, I::kernel_fn(args))`:
+/// calls the copy of the function whose const octant parameter is `octant` (0 to 7).
 macro_rules! per_octant {
     ($oct:expr, $f:ident::<$I:ident, $L:ident>($($arg:expr),*)) => {
         match $oct {
@@ -92,6 +92,19 @@ macro_rules! per_octant {
             5 => $f::<$I, 5, $L>($($arg),*),
             6 => $f::<$I, 6, $L>($($arg),*),
             _ => $f::<$I, 7, $L>($($arg),*),
+        }
+    };
+    // a kernel function whose only const parameter is the octant
+    ($oct:expr, $I:ident::$f:ident($($arg:expr),*)) => {
+        match $oct {
+            0 => $I::$f::<0>($($arg),*),
+            1 => $I::$f::<1>($($arg),*),
+            2 => $I::$f::<2>($($arg),*),
+            3 => $I::$f::<3>($($arg),*),
+            4 => $I::$f::<4>($($arg),*),
+            5 => $I::$f::<5>($($arg),*),
+            6 => $I::$f::<6>($($arg),*),
+            _ => $I::$f::<7>($($arg),*),
         }
     };
 }
@@ -533,31 +546,13 @@ fn frustum_of<I: Isa>(
 /// octant).
 #[inline(always)]
 pub(crate) fn frustum_hit_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
-    match fr.oct {
-        0 => I::frustum_hit::<0>(fr, n, cull),
-        1 => I::frustum_hit::<1>(fr, n, cull),
-        2 => I::frustum_hit::<2>(fr, n, cull),
-        3 => I::frustum_hit::<3>(fr, n, cull),
-        4 => I::frustum_hit::<4>(fr, n, cull),
-        5 => I::frustum_hit::<5>(fr, n, cull),
-        6 => I::frustum_hit::<6>(fr, n, cull),
-        _ => I::frustum_hit::<7>(fr, n, cull),
-    }
+    per_octant!(fr.oct, I::frustum_hit(fr, n, cull))
 }
 
 /// [`Isa::frustum_hit_span`] for the frustum's octant chosen at run time.
 #[inline(always)]
 fn frustum_hit_span_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-    match fr.oct {
-        0 => I::frustum_hit_span::<0>(fr, n, cull),
-        1 => I::frustum_hit_span::<1>(fr, n, cull),
-        2 => I::frustum_hit_span::<2>(fr, n, cull),
-        3 => I::frustum_hit_span::<3>(fr, n, cull),
-        4 => I::frustum_hit_span::<4>(fr, n, cull),
-        5 => I::frustum_hit_span::<5>(fr, n, cull),
-        6 => I::frustum_hit_span::<6>(fr, n, cull),
-        _ => I::frustum_hit_span::<7>(fr, n, cull),
-    }
+    per_octant!(fr.oct, I::frustum_hit_span(fr, n, cull))
 }
 
 /// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back), in
