@@ -367,7 +367,21 @@ pub(crate) trait Isa {
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<Self::V8>;
+    /// Slots `2p` and `2p + 1` of a block against the 8 rays: [`Isa::woop8`] of both, the hit
+    /// masks in one (bits 0-7 slot `2p`, bits 8-15 slot `2p + 1`). The default makes the two
+    /// 8-lane tests one after the other; [`Avx512`] makes both in one 16-lane test (same
+    /// operations per lane, so the same bits).
+    #[inline(always)]
+    fn woop8_pair(r: &WoopRay8, rel: &[f32x4; 9], p: usize) -> WoopPair<Self::V8> {
+        let (m0, t0, v0, w0, d0) = Self::woop8(r, rel, 2 * p);
+        let (m1, t1, v1, w1, d1) = Self::woop8(r, rel, 2 * p + 1);
+        (m0 | m1 << 8, [(t0, v0, w0, d0), (t1, v1, w1, d1)])
+    }
 }
+
+/// [`Isa::woop8_pair`]'s hit masks (slot `2p` in bits 0-7, slot `2p + 1` in bits 8-15) and
+/// `t`, `v`, `w`, `det` of each slot.
+pub(crate) type WoopPair<V> = (u32, [(V, V, V, V); 2]);
 
 /// One value per child of a node, 32-byte aligned: the box tests store their vector
 /// results here and the traversal reads them back per child. Aligned, the 32-byte store can
@@ -627,6 +641,11 @@ impl Isa for Avx512 {
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<avx2::M256> {
         // SAFETY: as above.
         unsafe { avx512::woop8(r, rel, j) }
+    }
+    #[inline(always)]
+    fn woop8_pair(r: &WoopRay8, rel: &[f32x4; 9], p: usize) -> WoopPair<avx2::M256> {
+        // SAFETY: as above.
+        unsafe { avx512::woop8_pair(r, rel, p) }
     }
 }
 
@@ -1070,6 +1089,83 @@ mod avx512 {
         #[inline(always)]
         fn bits(m: __mmask8) -> u32 {
             u32::from(m)
+        }
+    }
+
+    /// 16 lanes whose compares give AVX-512 mask registers, for the generic triangle kernel
+    /// on two slots of a block at once (the 8 rays twice). Its operations are only reached
+    /// from [`woop8_pair`] below, which runs only where AVX-512 is present.
+    #[derive(Clone, Copy)]
+    struct M512k(__m512);
+
+    m256_op!(M512k, Add, add, _mm512_add_ps);
+    m256_op!(M512k, Sub, sub, _mm512_sub_ps);
+    m256_op!(M512k, Mul, mul, _mm512_mul_ps);
+    m256_op!(M512k, Div, div, _mm512_div_ps);
+
+    // SAFETY (every `unsafe` block of this impl): see the type's comment.
+    impl Lanes for M512k {
+        type Array = [f32; 16];
+        type Mask = __mmask16;
+        #[inline(always)]
+        fn zero() -> Self {
+            M512k(unsafe { _mm512_setzero_ps() })
+        }
+        #[inline(always)]
+        fn to_lanes(self) -> [f32; 16] {
+            let mut out = [0f32; 16];
+            unsafe { _mm512_storeu_ps(out.as_mut_ptr(), self.0) };
+            out
+        }
+        #[inline(always)]
+        fn from_lanes(a: [f32; 16]) -> Self {
+            M512k(unsafe { _mm512_loadu_ps(a.as_ptr()) })
+        }
+        #[inline(always)]
+        fn eq(self, o: Self) -> __mmask16 {
+            unsafe { _mm512_cmp_ps_mask::<_CMP_EQ_OQ>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn ge(self, o: Self) -> __mmask16 {
+            unsafe { _mm512_cmp_ps_mask::<_CMP_GE_OS>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn le(self, o: Self) -> __mmask16 {
+            unsafe { _mm512_cmp_ps_mask::<_CMP_LE_OS>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn and_not(a: __mmask16, b: __mmask16) -> __mmask16 {
+            a & !b
+        }
+        #[inline(always)]
+        fn bits(m: __mmask16) -> u32 {
+            u32::from(m)
+        }
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+    #[inline]
+    pub unsafe fn woop8_pair(r: &WoopRay8, rel: &[f32x4; 9], p: usize) -> super::WoopPair<M256> {
+        unsafe {
+            // lanes 0-7 slot 2p, lanes 8-15 slot 2p + 1 (one permute per coordinate)
+            let (a, b) = (2 * p as i32, 2 * p as i32 + 1);
+            let idx = _mm512_setr_epi32(a, a, a, a, a, a, a, a, b, b, b, b, b, b, b, b);
+            let rel = std::array::from_fn(|c| {
+                let v: __m128 = rel[c].into();
+                M512k(_mm512_permutexvar_ps(idx, _mm512_castps128_ps512(v)))
+            });
+            let s = |v: &f32x8| M512k(_mm512_broadcast_f32x8(ld(v.as_array())));
+            let (ok, t, v, w, det) = woop_lanes(&rel, s(&r.sx), s(&r.sy), s(&r.sz));
+            let lo = |x: M512k| M256(_mm512_castps512_ps256(x.0));
+            let hi = |x: M512k| M256(_mm512_extractf32x8_ps::<1>(x.0));
+            (
+                ok,
+                [
+                    (lo(t), lo(v), lo(w), lo(det)),
+                    (hi(t), hi(v), hi(w), hi(det)),
+                ],
+            )
         }
     }
 

@@ -327,52 +327,61 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
             let mut changed = 0u32;
-            for j in 0..4 {
-                let prim = b.prim[j];
-                if prim == u32::MAX {
+            // two slots per test (one 16-lane test with AVX-512), then slot by slot in order
+            for p in 0..2 {
+                if b.prim[2 * p] == u32::MAX {
                     break;
                 }
-                let (ok, t, v, w, det) = I::woop8(w8, &rel, j);
-                if ok == 0 {
+                let (ok2, pair) = I::woop8_pair(w8, &rel, p);
+                if ok2 == 0 {
                     continue;
                 }
-                let bt = I::V8::load(&best.t);
-                let m = ok & lanes & t.gt(tmin) & bt.ge(t);
-                if m == 0 {
-                    continue;
-                }
-                if F::ACCEPTS_ALL {
-                    // `accept` on all lanes at once: a smaller `t`, or on equal `t` (rare,
-                    // lane by lane) a smaller prim than an earlier hit's
-                    let mut better = m & t.lt(bt);
-                    let mut tie = m & !better & best.hit;
-                    while tie != 0 {
-                        let l = tie.trailing_zeros() as usize;
-                        tie &= tie - 1;
-                        if prim < best.prim[l].to_bits() {
-                            better |= 1 << l;
-                        }
-                    }
-                    if better == 0 {
+                for (h, &(t, v, w, det)) in pair.iter().enumerate() {
+                    let j = 2 * p + h;
+                    // (an unused slot, prim `u32::MAX`, has NaN vertices: never hit)
+                    let ok = (ok2 >> (8 * h)) & 0xff;
+                    if ok == 0 {
                         continue;
                     }
-                    // the divisions of `accept`, 8 at once (same bits per lane)
-                    set_lanes(&mut best.t, t, better);
-                    set_lanes(&mut best.prim, I::V8::splat(f32::from_bits(prim)), better);
-                    set_lanes(&mut best.u, v / det, better);
-                    set_lanes(&mut best.v, w / det, better);
-                    best.hit |= better;
-                    changed |= better;
-                } else {
-                    let (ta, va, wa, da) = (t.store(), v.store(), w.store(), det.store());
-                    let mut m = m;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        let mut c = best.lane(l);
-                        if accept(&mut c, ta[l], prim, va[l], wa[l], da[l], filter) {
-                            best.set_lane(l, &c);
-                            changed |= 1 << l;
+                    let prim = b.prim[j];
+                    let bt = I::V8::load(&best.t);
+                    let m = ok & lanes & t.gt(tmin) & bt.ge(t);
+                    if m == 0 {
+                        continue;
+                    }
+                    if F::ACCEPTS_ALL {
+                        // `accept` on all lanes at once: a smaller `t`, or on equal `t` (rare,
+                        // lane by lane) a smaller prim than an earlier hit's
+                        let mut better = m & t.lt(bt);
+                        let mut tie = m & !better & best.hit;
+                        while tie != 0 {
+                            let l = tie.trailing_zeros() as usize;
+                            tie &= tie - 1;
+                            if prim < best.prim[l].to_bits() {
+                                better |= 1 << l;
+                            }
+                        }
+                        if better == 0 {
+                            continue;
+                        }
+                        // the divisions of `accept`, 8 at once (same bits per lane)
+                        set_lanes(&mut best.t, t, better);
+                        set_lanes(&mut best.prim, I::V8::splat(f32::from_bits(prim)), better);
+                        set_lanes(&mut best.u, v / det, better);
+                        set_lanes(&mut best.v, w / det, better);
+                        best.hit |= better;
+                        changed |= better;
+                    } else {
+                        let (ta, va, wa, da) = (t.store(), v.store(), w.store(), det.store());
+                        let mut m = m;
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            let mut c = best.lane(l);
+                            if accept(&mut c, ta[l], prim, va[l], wa[l], da[l], filter) {
+                                best.set_lane(l, &c);
+                                changed |= 1 << l;
+                            }
                         }
                     }
                 }
@@ -411,28 +420,35 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
             let tmax = I::V8::load(&rays.t_max);
-            for j in 0..4 {
-                let prim = b.prim[j];
-                if prim == u32::MAX {
+            'slots: for p in 0..2 {
+                if b.prim[2 * p] == u32::MAX {
                     break;
                 }
-                let (ok, t, v, w, det) = I::woop8(w8, &rel, j);
-                let found = ok & lanes & !hit & t.gt(tmin) & t.lt(tmax);
-                if F::ACCEPTS_ALL {
-                    hit |= found;
-                } else if found != 0 {
-                    let (va, wa, da) = (v.store(), w.store(), det.store());
-                    let mut m = found;
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if filter.accepts(prim, va[l] / da[l], wa[l] / da[l]) {
-                            hit |= 1 << l;
+                let (ok2, pair) = I::woop8_pair(w8, &rel, p);
+                if ok2 == 0 {
+                    continue;
+                }
+                for (h, &(t, v, w, det)) in pair.iter().enumerate() {
+                    let ok = (ok2 >> (8 * h)) & 0xff;
+                    // (an unused slot, prim `u32::MAX`, has NaN vertices: never hit)
+                    let prim = b.prim[2 * p + h];
+                    let found = ok & lanes & !hit & t.gt(tmin) & t.lt(tmax);
+                    if F::ACCEPTS_ALL {
+                        hit |= found;
+                    } else if found != 0 {
+                        let (va, wa, da) = (v.store(), w.store(), det.store());
+                        let mut m = found;
+                        while m != 0 {
+                            let l = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            if filter.accepts(prim, va[l] / da[l], wa[l] / da[l]) {
+                                hit |= 1 << l;
+                            }
                         }
                     }
-                }
-                if hit == lanes {
-                    break;
+                    if hit == lanes {
+                        break 'slots;
+                    }
                 }
             }
         }
