@@ -55,6 +55,37 @@ impl<T: Copy, const N: usize> Stack<T, N> {
     }
 }
 
+/// The slots of a traversal stack whose length the loop keeps in a local of its own: inside
+/// [`Stack`] the length sat in the same frame object as the slots, so every push reloaded and
+/// stored it (the store of an entry might have overwritten it, as far as the compiler knew),
+/// a chain through memory on each push and pop. Cache-line aligned as [`Stack`].
+#[repr(C, align(64))]
+pub(crate) struct Slots<T: Copy, const N: usize>([MaybeUninit<T>; N]);
+
+impl<T: Copy, const N: usize> Slots<T, N> {
+    #[inline(always)]
+    pub fn new() -> Self {
+        Slots([const { MaybeUninit::uninit() }; N])
+    }
+    #[inline(always)]
+    pub fn push(&mut self, len: &mut usize, v: T) {
+        debug_assert!(*len < N, "traversal stack overflow");
+        if let Some(slot) = self.0.get_mut(*len) {
+            *slot = MaybeUninit::new(v);
+            *len += 1;
+        }
+    }
+    #[inline(always)]
+    pub fn pop(&self, len: &mut usize) -> Option<T> {
+        if *len == 0 {
+            return None;
+        }
+        *len -= 1;
+        // SAFETY: every slot below `len` was written by `push` (len only grows there).
+        Some(unsafe { self.0.get_unchecked(*len).assume_init() })
+    }
+}
+
 /// Hints the cache to load interior node `r` (no-op for leaves / other targets).
 #[inline(always)]
 fn prefetch(nodes: &[Node], r: u32) {
@@ -751,7 +782,8 @@ pub(crate) fn traverse_frustum_with<
     // -inf already, so only the lanes outside the group are masked
     let masked = masked_culls::<I>;
     let (mut cull8, mut cmax) = masked(cull, lanes);
-    let mut stack: Stack<(u32, f32, u32), STACK_SIZE> = Stack::new();
+    let mut stack: Slots<(u32, f32, u32), STACK_SIZE> = Slots::new();
+    let mut sp = 0;
     let mut cur = root;
     let mut cur_lanes = lanes;
     loop {
@@ -768,7 +800,7 @@ pub(crate) fn traverse_frustum_with<
                     // finish the remaining lanes one by one from the pending entries, each
                     // lane only where the entry is not behind its own culling distance (the
                     // frustum's entry distance bounds every lane's from below)
-                    while let Some((r, t, lm)) = stack.pop() {
+                    while let Some((r, t, lm)) = stack.pop(&mut sp) {
                         let reach = I::V8::load(cull).ge(I::V8::splat(t));
                         let lm = lm & alive & reach;
                         if lm != 0 {
@@ -833,7 +865,8 @@ pub(crate) fn traverse_frustum_with<
             let lanes_of = |i: usize| if r8.is_some() { lms[i] } else { alive };
             for &e in c[1..k].iter().rev() {
                 let i = (e & 7) as usize;
-                stack.push((node.child[i], tn[i], lanes_of(i)));
+                prefetch(nodes, node.child[i]);
+                stack.push(&mut sp, (node.child[i], tn[i], lanes_of(i)));
             }
             let i = (c[0] & 7) as usize;
             cur = node.child[i];
@@ -841,7 +874,7 @@ pub(crate) fn traverse_frustum_with<
         }
         // pop
         loop {
-            let Some((r, t, lm)) = stack.pop() else {
+            let Some((r, t, lm)) = stack.pop(&mut sp) else {
                 return;
             };
             if t <= cmax && lm & alive != 0 {
