@@ -367,6 +367,10 @@ pub(crate) trait Isa {
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
     fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> Woop8<Self::V8>;
+    /// Whether the packet leaf tests go two slots at a time ([`Isa::woop8_pair`]): only where
+    /// that is one test (AVX-512); two 8-lane tests in one call measured 7.8 % more
+    /// instructions than one per slot (AVX2, Sponza packet8).
+    const PAIRED_WOOP8: bool = false;
     /// Slots `2p` and `2p + 1` of a block against the 8 rays: [`Isa::woop8`] of both, the hit
     /// masks in one (bits 0-7 slot `2p`, bits 8-15 slot `2p + 1`). The default makes the two
     /// 8-lane tests one after the other; [`Avx512`] makes both in one 16-lane test (same
@@ -600,6 +604,7 @@ pub(crate) struct Avx512;
 impl Isa for Avx512 {
     // AVX-512 compiles the AVX2 lanes' compares into mask registers itself
     type V8 = avx2::M256;
+    const PAIRED_WOOP8: bool = true;
     #[inline(always)]
     fn outlined<R>(f: impl FnOnce() -> R) -> R {
         // SAFETY: see the type's comment (AVX-512 is present whenever this runs).

@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use wide::f32x4;
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats, with_workers_awake};
-use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
+use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
     PacketRays, frustum_with, lane_ray, octant_groups, traverse_frustum_with, traverse_packet_with,
@@ -311,6 +311,46 @@ fn set_lanes<V: Vec8>(a: &mut [f32; PACKET_LANES], new: V, bits: u32) {
     *a = new.select(V::load(a), bits).store();
 }
 
+/// Runs `slot(j, woop8 of slot j)` over the used slots of block `b` in order, until it returns
+/// `true`: with [`Isa::PAIRED_WOOP8`] two slots per [`Isa::woop8_pair`] (one 16-lane test with
+/// AVX-512; a pair that no lane hits is skipped whole), else one [`Isa::woop8`] per slot.
+#[inline(always)]
+fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
+    w8: &WoopRay8,
+    rel: &[f32x4; 9],
+    b: &TriBlock,
+    mut slot: S,
+) {
+    if I::PAIRED_WOOP8 {
+        for p in 0..2 {
+            if b.prim[2 * p] == u32::MAX {
+                return;
+            }
+            let (ok2, pair) = I::woop8_pair(w8, rel, p);
+            if ok2 == 0 {
+                continue;
+            }
+            for (h, &(t, v, w, det)) in pair.iter().enumerate() {
+                // (an unused slot, prim `u32::MAX`, has NaN vertices: never hit)
+                let ok = (ok2 >> (8 * h)) & 0xff;
+                if ok != 0 && slot(2 * p + h, (ok, t, v, w, det)) {
+                    return;
+                }
+            }
+        }
+    } else {
+        for j in 0..4 {
+            if b.prim[j] == u32::MAX {
+                return;
+            }
+            let r = I::woop8(w8, rel, j);
+            if r.0 != 0 && slot(j, r) {
+                return;
+            }
+        }
+    }
+}
+
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
 #[inline(always)]
 fn leaf_closest_packet<I: Isa, F: HitFilter>(
@@ -327,27 +367,20 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
             let mut changed = 0u32;
-            // two slots per test (one 16-lane test with AVX-512), then slot by slot in order
-            for p in 0..2 {
-                if b.prim[2 * p] == u32::MAX {
-                    break;
-                }
-                let (ok2, pair) = I::woop8_pair(w8, &rel, p);
-                if ok2 == 0 {
-                    continue;
-                }
-                for (h, &(t, v, w, det)) in pair.iter().enumerate() {
-                    let j = 2 * p + h;
-                    // (an unused slot, prim `u32::MAX`, has NaN vertices: never hit)
-                    let ok = (ok2 >> (8 * h)) & 0xff;
+            woop8_slots::<I, _>(
+                w8,
+                &rel,
+                b,
+                #[inline(always)]
+                |j, (ok, t, v, w, det)| {
                     if ok == 0 {
-                        continue;
+                        return false;
                     }
                     let prim = b.prim[j];
                     let bt = I::V8::load(&best.t);
                     let m = ok & lanes & t.gt(tmin) & bt.ge(t);
                     if m == 0 {
-                        continue;
+                        return false;
                     }
                     if F::ACCEPTS_ALL {
                         // `accept` on all lanes at once: a smaller `t`, or on equal `t` (rare,
@@ -362,7 +395,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                             }
                         }
                         if better == 0 {
-                            continue;
+                            return false;
                         }
                         // the divisions of `accept`, 8 at once (same bits per lane)
                         set_lanes(&mut best.t, t, better);
@@ -384,8 +417,9 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                             }
                         }
                     }
-                }
-            }
+                    false
+                },
+            );
             // the other lanes keep `cull[l] == cull_of(best.t[l])`; `cull_of` 8 at once
             if changed != 0 {
                 set_lanes(cull, I::V8::load(&best.t).cull_of(), changed);
@@ -420,18 +454,13 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
             let tmax = I::V8::load(&rays.t_max);
-            'slots: for p in 0..2 {
-                if b.prim[2 * p] == u32::MAX {
-                    break;
-                }
-                let (ok2, pair) = I::woop8_pair(w8, &rel, p);
-                if ok2 == 0 {
-                    continue;
-                }
-                for (h, &(t, v, w, det)) in pair.iter().enumerate() {
-                    let ok = (ok2 >> (8 * h)) & 0xff;
-                    // (an unused slot, prim `u32::MAX`, has NaN vertices: never hit)
-                    let prim = b.prim[2 * p + h];
+            woop8_slots::<I, _>(
+                w8,
+                &rel,
+                b,
+                #[inline(always)]
+                |j, (ok, t, v, w, det)| {
+                    let prim = b.prim[j];
                     let found = ok & lanes & !hit & t.gt(tmin) & t.lt(tmax);
                     if F::ACCEPTS_ALL {
                         hit |= found;
@@ -446,11 +475,9 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
                             }
                         }
                     }
-                    if hit == lanes {
-                        break 'slots;
-                    }
-                }
-            }
+                    hit == lanes
+                },
+            );
         }
         _ => {
             let mut m = lanes;
