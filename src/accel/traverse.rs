@@ -737,12 +737,13 @@ pub(crate) fn traverse_packet_with<
     cull: &mut [f32; PACKET_LANES],
     leaf: L,
 ) {
-    traverse_frustum_with::<I, LEAVES_FIRST, _, L>(
+    traverse_frustum_with::<I, LEAVES_FIRST, _, _, L>(
         nodes,
         root,
         pr.frustum.as_ref(),
         if LANE_TEST { Some(&pr.r8) } else { None },
         &|l| pr.single(l),
+        &|_| {},
         lanes,
         cull,
         leaf,
@@ -759,6 +760,7 @@ pub(crate) fn traverse_frustum_with<
     I: Isa,
     const LEAVES_FIRST: bool,
     S: Fn(usize) -> NodeRay,
+    P: Fn(u32),
     L: FnMut(u32, u32, &mut [f32; PACKET_LANES]),
 >(
     nodes: &[Node],
@@ -766,6 +768,7 @@ pub(crate) fn traverse_frustum_with<
     frustum: Option<&Frustum>,
     r8: Option<&NodeRay8>,
     single: &S,
+    prefetch_leaf: &P,
     lanes: u32,
     cull: &mut [f32; PACKET_LANES],
     mut leaf: L,
@@ -836,6 +839,10 @@ pub(crate) fn traverse_frustum_with<
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
                 let child = node.child[i];
+                if child & LEAF_BIT != 0 {
+                    // the leaf's triangles load while the siblings are sorted and tested
+                    prefetch_leaf(child);
+                }
                 if let Some(r8) = r8 {
                     lms[i] = if child & LEAF_BIT != 0 {
                         let lm = I::lanes_hit(r8, node, i, cull8.wide()) & alive;

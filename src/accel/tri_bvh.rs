@@ -627,6 +627,25 @@ impl TriangleBvh {
         self.blocks.get(first..first + n).unwrap_or(&[])
     }
 
+    /// Hints the cache to load the (first) block of leaf `r`.
+    #[inline(always)]
+    fn prefetch_leaf(&self, r: u32) {
+        #[cfg(target_arch = "x86_64")]
+        if let Some(b) = self.blocks.get(leaf_blocks(r).0) {
+            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+            let p = b as *const TriBlock as *const i8;
+            // SAFETY: prefetching never faults; the 4 addresses reach every line of `b` (160 bytes).
+            unsafe {
+                _mm_prefetch::<_MM_HINT_T0>(p);
+                _mm_prefetch::<_MM_HINT_T0>(p.add(64));
+                _mm_prefetch::<_MM_HINT_T0>(p.add(128));
+                _mm_prefetch::<_MM_HINT_T0>(p.add(size_of::<TriBlock>() - 1));
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = r;
+    }
+
     #[inline(always)]
     fn intersect_with<I: Isa, F: HitFilter>(&self, ray: &Ray, filter: &F) -> Option<Hit> {
         let nr = NodeRay::new(ray.origin, ray.dir, ray.t_min);
@@ -694,12 +713,13 @@ impl TriangleBvh {
         for (group, o) in octant_groups::<I>(rays, active) {
             // the frustum alone: the leaves' triangle test decides which lanes hit (a per-lane
             // box test of leaf children measured slower)
-            traverse_frustum_with::<I, false, _, _>(
+            traverse_frustum_with::<I, false, _, _, _>(
                 &self.nodes,
                 self.root,
                 frustum_with::<I>(rays, group, o).as_ref(),
                 None,
                 &|l| lane_ray(rays, l),
+                &|r| self.prefetch_leaf(r),
                 group,
                 &mut cull,
                 #[inline(always)]
@@ -755,12 +775,13 @@ impl TriangleBvh {
         for (group, o) in octant_groups::<I>(rays, active) {
             // the frustum alone: the leaves' triangle test decides which lanes hit (a per-lane
             // box test of leaf children measured slower)
-            traverse_frustum_with::<I, true, _, _>(
+            traverse_frustum_with::<I, true, _, _, _>(
                 &self.nodes,
                 self.root,
                 frustum_with::<I>(rays, group, o).as_ref(),
                 None,
                 &|l| lane_ray(rays, l),
+                &|r| self.prefetch_leaf(r),
                 group,
                 &mut cull,
                 #[inline(always)]
