@@ -753,7 +753,10 @@ pub(crate) fn traverse_packet_with<
 /// [`traverse_packet_with`] from the group's frustum (`None`: trace the lanes one by one),
 /// its lanes as single rays (`single(l)`) and, for the per-lane box test of leaf children
 /// (`LANE_TEST`), as 8 rays (`r8`; `None`: no lane test). Needs no [`PacketRays`], whose
-/// per-lane part costs a copy per packet.
+/// per-lane part costs a copy per packet. `prefetch_leaf(r)` hints the cache to load leaf
+/// `r`'s primitives; it is called for every leaf child a frustum test hits, and the interior
+/// children pushed are prefetched too (dragon and Sponza packets wait on those loads: their
+/// trees are larger than the L2 cache).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn traverse_frustum_with<
