@@ -1042,6 +1042,52 @@ fn set_child(node: &mut Node, k: usize, r: u32) {
 struct Piece {
     nodes: Vec<Node>,
     leaves: Vec<(u32, u32)>,
+    stats: TreeStats,
+}
+
+/// Depth (the root at 1, each leaf one below its node), SAH cost (each node's and each
+/// leaf's surface area over the root's, a leaf's times its cost in blocks) and leaf count
+/// of a (part of a) wide tree, taken while it is built: each node adds the terms of its
+/// children. (A pass over the finished nodes for them took 1-2.5 ms of a 2-thread build.)
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct TreeStats {
+    pub max_depth: usize,
+    pub sah: f64,
+    pub leaves: usize,
+}
+
+impl TreeStats {
+    /// Adds the terms of the children `ch` of a node at depth `depth` (the root is at 1):
+    /// each child's area over the root's `root_area`, times its leaf cost (blocks of
+    /// `p.block` primitives) for a leaf.
+    fn add_children(&mut self, ch: &[Cand], depth: usize, root_area: f64, p: &Params) {
+        let shift = p.block.trailing_zeros();
+        for c in ch {
+            let ca = area(c.inf.lo, c.inf.hi);
+            if c.is_leaf() {
+                let cost = ((c.n + p.block - 1) >> shift) as f64;
+                self.sah += cost * ca / root_area;
+                self.leaves += 1;
+            } else {
+                self.sah += ca / root_area;
+            }
+        }
+        if !ch.is_empty() {
+            self.max_depth = self.max_depth.max(depth + 1);
+        }
+    }
+    fn merge(&mut self, o: &TreeStats) {
+        self.max_depth = self.max_depth.max(o.max_depth);
+        self.sah += o.sah;
+        self.leaves += o.leaves;
+    }
+}
+
+/// What every task of one build reads: the cost model and the root's surface area (the
+/// SAH terms are relative to it).
+struct Ctx<'a> {
+    p: &'a Params,
+    root_area: f64,
 }
 
 /// Per-thread scratch of a sequential subtree build: the bins, and a stack of the children
@@ -1053,15 +1099,18 @@ struct Scratch {
 
 /// Builds the subtree of `c` (primitives of `prims`, which starts at global index
 /// `offset`) into `piece`, on this thread. Returns its local reference.
+#[allow(clippy::too_many_arguments)]
 fn build_seq(
     prims: &mut [PrimRef],
     ids: &mut [u32],
     offset: usize,
     c: Cand,
-    p: &Params,
+    depth: usize,
+    cx: &Ctx,
     scratch: &mut Scratch,
     piece: &mut Piece,
 ) -> u32 {
+    let p = cx.p;
     if c.is_leaf() {
         piece.leaves.push(((offset + c.start) as u32, c.n as u32));
         return LEAF_BIT | (piece.leaves.len() - 1) as u32;
@@ -1077,9 +1126,12 @@ fn build_seq(
     });
     let idx = piece.nodes.len();
     piece.nodes.push(wide_node(&scratch.cands[base..]));
+    piece
+        .stats
+        .add_children(&scratch.cands[base..], depth, cx.root_area, p);
     for k in 0..scratch.cands.len() - base {
         let c = scratch.cands[base + k];
-        let r = build_seq(prims, ids, offset, c, p, scratch, piece);
+        let r = build_seq(prims, ids, offset, c, depth + 1, cx, scratch, piece);
         set_child(&mut piece.nodes[idx], k, r);
     }
     scratch.cands.truncate(base);
@@ -1109,21 +1161,30 @@ fn with_scratch<R>(f: impl FnOnce(&mut Scratch) -> R) -> R {
 /// The top of the wide tree, built in parallel: nodes whose children were built by
 /// separate tasks, down to pieces built on one thread.
 enum Top {
-    Node(Box<Node>, Vec<Top>),
+    Node(Box<Node>, TreeStats, Vec<Top>),
     Piece(Piece, u32),
 }
 
 /// Builds the subtree of `c` (all of `prims`, which starts at global index `offset`),
 /// its children in parallel while they are large.
-fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: &Params) -> Top {
+fn build_par(
+    prims: &mut [PrimRef],
+    ids: &mut [u32],
+    offset: usize,
+    c: Cand,
+    depth: usize,
+    cx: &Ctx,
+) -> Top {
+    let p = cx.p;
     if c.n < PAR_SUBTREE || c.is_leaf() {
         // room for the usual tree (about n / 12 nodes and n / 4 leaves), so that the
         // vectors seldom grow
         let mut piece = Piece {
             nodes: Vec::with_capacity(c.n / 8 + 1),
             leaves: Vec::with_capacity(c.n / 2 + 1),
+            stats: TreeStats::default(),
         };
-        let r = with_scratch(|s| build_seq(prims, ids, offset, c, p, s, &mut piece));
+        let r = with_scratch(|s| build_seq(prims, ids, offset, c, depth, cx, s, &mut piece));
         return Top::Piece(piece, r);
     }
     // Choose the children, splitting each opened pair on two threads
@@ -1144,6 +1205,8 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
         (l, r)
     });
     let node = wide_node(&ch);
+    let mut stats = TreeStats::default();
+    stats.add_children(&ch, depth, cx.root_area, p);
     // Hand each child its own (disjoint, consecutive) range and build them in parallel
     let mut jobs = Vec::with_capacity(ch.len());
     let (mut prims, mut ids) = (prims, ids);
@@ -1161,9 +1224,9 @@ fn build_par(prims: &mut [PrimRef], ids: &mut [u32], offset: usize, c: Cand, p: 
     let kids = jobs
         .into_par_iter()
         .with_max_len(1)
-        .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, p))
+        .map(|(pc, ic, start, c)| build_par(pc, ic, start, c, depth + 1, cx))
         .collect();
-    Top::Node(Box::new(node), kids)
+    Top::Node(Box::new(node), stats, kids)
 }
 
 /// A part of the final node array: a node of the top or a piece (with the offsets of its
@@ -1185,23 +1248,32 @@ fn relocate(r: u32, nb: u32, lb: u32) -> u32 {
     }
 }
 
-/// Lists the parts of `t` in depth-first pre-order, appending the leaves to `leaves`;
-/// `nodes` counts the nodes placed so far. Returns the reference of `t`.
-fn place(t: Top, parts: &mut Vec<Part>, nodes: &mut usize, leaves: &mut Vec<(u32, u32)>) -> u32 {
+/// Lists the parts of `t` in depth-first pre-order, appending the leaves to `leaves` and
+/// adding the statistics to `stats`; `nodes` counts the nodes placed so far. Returns the
+/// reference of `t`.
+fn place(
+    t: Top,
+    parts: &mut Vec<Part>,
+    nodes: &mut usize,
+    leaves: &mut Vec<(u32, u32)>,
+    stats: &mut TreeStats,
+) -> u32 {
     match t {
         Top::Piece(piece, root) => {
+            stats.merge(&piece.stats);
             let (nb, lb) = (*nodes as u32, leaves.len() as u32);
             *nodes += piece.nodes.len();
             leaves.extend(piece.leaves);
             parts.push(Part::Piece(piece.nodes, nb, lb));
             relocate(root, nb, lb)
         }
-        Top::Node(node, kids) => {
+        Top::Node(node, node_stats, kids) => {
+            stats.merge(&node_stats);
             let (at, idx) = (parts.len(), *nodes);
             parts.push(Part::Node(node));
             *nodes += 1;
             for (k, kid) in kids.into_iter().enumerate() {
-                let r = place(kid, parts, nodes, leaves);
+                let r = place(kid, parts, nodes, leaves, stats);
                 if let Part::Node(node) = &mut parts[at] {
                     set_child(node, k, r);
                 }
@@ -1212,11 +1284,12 @@ fn place(t: Top, parts: &mut Vec<Part>, nodes: &mut usize, leaves: &mut Vec<(u32
 }
 
 /// The tree `t` as one node array in depth-first pre-order, and its leaves (references
-/// `LEAF_BIT | index into leaves`); the pieces are copied in parallel.
-fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
+/// `LEAF_BIT | index into leaves`); the pieces are copied in parallel. `stats` are those
+/// of the root (its own term and children), to which the rest are added.
+fn assemble(t: Top, mut stats: TreeStats) -> (Vec<Node>, Vec<(u32, u32)>, TreeStats) {
     // Place the parts, then copy each into its own range of the array
     let (mut parts, mut count, mut leaves) = (Vec::new(), 0, Vec::new());
-    place(t, &mut parts, &mut count, &mut leaves);
+    place(t, &mut parts, &mut count, &mut leaves, &mut stats);
     let mut nodes: Vec<Node> = Vec::with_capacity(count);
     let mut rest = &mut nodes.spare_capacity_mut()[..count];
     let mut jobs = Vec::with_capacity(parts.len());
@@ -1243,7 +1316,7 @@ fn assemble(t: Top) -> (Vec<Node>, Vec<(u32, u32)>) {
     // SAFETY: the parts' ranges cover `..count` (their lengths add up to `count`), and
     // every job wrote each entry of its range
     unsafe { nodes.set_len(count) };
-    (nodes, leaves)
+    (nodes, leaves, stats)
 }
 
 /// Runs `f` (a build) while one other worker of the pool stays awake, looking for its
@@ -1286,29 +1359,41 @@ pub(crate) fn with_workers_awake<R: Send>(f: impl FnOnce() -> R + Send) -> R {
 /// depth-first pre-order, the same for every thread count. `emit(start, leaf_ids)` is
 /// called for every leaf in that order (ascending `start`) with the leaf's primitive ids
 /// (`ids[start ..]`) and returns its child reference.
-/// Returns the nodes and the root (`EMPTY` for no primitives; otherwise node 0, a single
-/// leaf wrapped in a node so that every leaf is reached by a box test).
+/// Returns the nodes, the root (`EMPTY` for no primitives; otherwise node 0, a single
+/// leaf wrapped in a node so that every leaf is reached by a box test) and the tree's
+/// statistics (a leaf's cost is its blocks of `p.block` primitives).
 pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
     prims: &mut [PrimRef],
     ids: &mut [u32],
     p: &Params,
     mut emit: F,
-) -> (Vec<Node>, u32) {
+) -> (Vec<Node>, u32, TreeStats) {
     if prims.is_empty() {
-        return (Vec::new(), EMPTY);
+        return (Vec::new(), EMPTY, TreeStats::default());
     }
     // Build the tree with leaf references local to the leaf list
     let inf = info(prims);
     let n = prims.len();
     let root = with_scratch(|s| Cand::new(prims, ids, 0, n, 0, inf, p, &mut s.bins));
+    // the root node's own SAH term (its area over itself), at depth 1
+    let cx = Ctx {
+        p,
+        root_area: area(root.inf.lo, root.inf.hi).max(f64::MIN_POSITIVE),
+    };
+    let mut stats = TreeStats {
+        max_depth: 1,
+        sah: 1.0,
+        leaves: 0,
+    };
     let (mut nodes, mut leaves) = (Vec::new(), Vec::new());
     if root.is_leaf() {
         let mut node = wide_node(std::slice::from_ref(&root));
         set_child(&mut node, 0, LEAF_BIT);
         nodes.push(node);
         leaves.push((0, n as u32));
+        stats.add_children(std::slice::from_ref(&root), 1, cx.root_area, p);
     } else {
-        (nodes, leaves) = assemble(build_par(prims, ids, 0, root, p));
+        (nodes, leaves, stats) = assemble(build_par(prims, ids, 0, root, 1, &cx), stats);
     }
     // Replace the leaf indices by the caller's references
     let refs: Vec<u32> = leaves
@@ -1322,55 +1407,7 @@ pub(crate) fn build_wide<F: FnMut(u32, &[u32]) -> u32>(
             }
         }
     });
-    (nodes, 0)
-}
-
-/// Depth, SAH cost and leaf count of a collapsed tree. `leaf_cost(ref)` gives the
-/// intersection cost of a leaf (in blocks).
-pub(crate) fn tree_stats<F: Fn(u32) -> f64>(
-    nodes: &[Node],
-    root: u32,
-    leaf_cost: F,
-) -> (usize, f64, usize) {
-    if root == EMPTY {
-        return (0, 0.0, 0);
-    }
-    if root & LEAF_BIT != 0 {
-        return (1, leaf_cost(root), 1);
-    }
-    let box_area = |b: &Aabb| {
-        if b.is_empty() {
-            return 0.0;
-        }
-        let lo = f32x4::from([b.min.x, b.min.y, b.min.z, 0.0]);
-        let hi = f32x4::from([b.max.x, b.max.y, b.max.z, 0.0]);
-        area(lo, hi)
-    };
-    let root_area = box_area(&nodes[root as usize].bounds()).max(f64::MIN_POSITIVE);
-    let mut max_depth = 0;
-    let mut sah = 0.0;
-    let mut leaves = 0;
-    let mut stack = vec![(root, 1usize, root_area)];
-    while let Some((r, d, a)) = stack.pop() {
-        max_depth = max_depth.max(d);
-        sah += a / root_area;
-        let n = &nodes[r as usize];
-        for k in 0..WIDTH {
-            let c = n.child[k];
-            if c == EMPTY {
-                continue;
-            }
-            let ca = box_area(&n.child_box(k));
-            if c & LEAF_BIT != 0 {
-                leaves += 1;
-                sah += leaf_cost(c) * ca / root_area;
-                max_depth = max_depth.max(d + 1);
-            } else {
-                stack.push((c, d + 1, ca));
-            }
-        }
-    }
-    (max_depth, sah, leaves)
+    (nodes, 0, stats)
 }
 
 #[cfg(test)]
@@ -1581,6 +1618,64 @@ mod tests {
     /// it does not depend on the CPU), with the parallel binning and partition in use.
     #[cfg(target_arch = "x86_64")]
     #[test]
+    fn the_build_statistics_are_those_of_a_walk_from_the_root() {
+        for n in [1, 3, 40, 3 * PAR_PARTITION] {
+            let (mut prims, mut ids) = random_prims(n);
+            let params = Params {
+                max_leaf: 16,
+                block: 4,
+                trav_cost: 1.0,
+                isect_cost: 1.0,
+            };
+            let (nodes, root, stats) = build_wide(&mut prims, &mut ids, &params, |_, leaf| {
+                LEAF_BIT | leaf.len() as u32
+            });
+            // a leaf's cost: its blocks of 4
+            let cost = |r: u32| (r & !LEAF_BIT).div_ceil(4) as f64;
+            let box_area = |b: &Aabb| {
+                let lo = f32x4::from([b.min.x, b.min.y, b.min.z, 0.0]);
+                let hi = f32x4::from([b.max.x, b.max.y, b.max.z, 0.0]);
+                area(lo, hi)
+            };
+            let root_area = box_area(&nodes[root as usize].bounds());
+            let (mut depth, mut sah, mut leaves) = (0, 0.0, 0);
+            let mut stack = vec![(root, 1usize, root_area)];
+            while let Some((r, d, a)) = stack.pop() {
+                depth = depth.max(d);
+                sah += a / root_area;
+                let node = &nodes[r as usize];
+                for k in 0..WIDTH {
+                    let c = node.child[k];
+                    if c == EMPTY {
+                        continue;
+                    }
+                    let ca = box_area(&node.child_box(k));
+                    depth = depth.max(d + 1);
+                    if c & LEAF_BIT != 0 {
+                        leaves += 1;
+                        sah += cost(c) * ca / root_area;
+                    } else {
+                        stack.push((c, d + 1, ca));
+                    }
+                }
+            }
+            if n > 1000 {
+                assert!(
+                    nodes.len() > 1000 && depth > 3,
+                    "{} nodes, depth {depth}",
+                    nodes.len()
+                );
+            }
+            assert_eq!((stats.max_depth, stats.leaves), (depth, leaves), "n = {n}");
+            assert!(
+                (stats.sah - sah).abs() <= 1e-12 * sah,
+                "n = {n}: {} against {sah}",
+                stats.sah
+            );
+        }
+    }
+
+    #[test]
     fn the_tree_does_not_depend_on_the_simd_passes() {
         use std::sync::atomic::Ordering::Relaxed;
         let (prims, ids) = prims_with_signed_zeros(3 * PAR_PARTITION);
@@ -1593,7 +1688,7 @@ mod tests {
         let build = || {
             let (mut p, mut i) = (prims.clone(), ids.clone());
             let mut leaves = Vec::new();
-            let (nodes, root) = build_wide(&mut p, &mut i, &params, |start, leaf| {
+            let (nodes, root, _) = build_wide(&mut p, &mut i, &params, |start, leaf| {
                 leaves.push((start, leaf.to_vec()));
                 LEAF_BIT | (leaves.len() - 1) as u32
             });
@@ -1618,7 +1713,7 @@ mod tests {
         let build = |prims: &[PrimRef], ids: &[u32]| {
             let (mut p, mut i) = (prims.to_vec(), ids.to_vec());
             let mut leaves = Vec::new();
-            let (nodes, root) = build_wide(&mut p, &mut i, &params, |start, leaf| {
+            let (nodes, root, _) = build_wide(&mut p, &mut i, &params, |start, leaf| {
                 leaves.push((start, leaf.to_vec()));
                 LEAF_BIT | (leaves.len() - 1) as u32
             });

@@ -2,7 +2,7 @@
 
 use std::time::Instant;
 
-use super::build::{Params, PrimRef, build_wide, tree_stats};
+use super::build::{Params, PrimRef, build_wide};
 use super::isa::{Isa, Kernel, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, WIDTH, cull_of, refresh_culls};
 use super::traverse::{PacketRays, octant_groups, traverse_packet_with, traverse_with};
@@ -40,20 +40,19 @@ impl Bvh {
             trav_cost: 1.0,
             isect_cost: 1.0,
         };
-        let (nodes, root) = build_wide(&mut prims, &mut ids, &params, |_, leaf_ids| {
+        let (nodes, root, tree) = build_wide(&mut prims, &mut ids, &params, |_, leaf_ids| {
             LEAF_BIT | leaf_ids[0]
         });
-        let (max_depth, sah_cost, leaves) = tree_stats(&nodes, root, |_| 1.0);
         let bytes = nodes.len() * std::mem::size_of::<Node>();
         let stats = BvhStats {
             primitives: boxes.len(),
             primitives_in_tree: prims.len(),
             nodes: nodes.len(),
-            leaves,
+            leaves: tree.leaves,
             leaf_blocks: 0,
             leaf_fill: 0.0,
-            max_depth,
-            sah_cost,
+            max_depth: tree.max_depth,
+            sah_cost: tree.sah,
             bytes,
             bytes_per_triangle: bytes as f64 / boxes.len().max(1) as f64,
             build_ms: t0.elapsed().as_secs_f64() * 1e3,

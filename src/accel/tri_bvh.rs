@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use wide::f32x4;
 
-use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats, with_workers_awake};
+use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
@@ -477,7 +477,7 @@ impl TriangleBvh {
         // build, recording each block's primitive range; the blocks (random reads of the
         // input triangles) are then filled in parallel
         let mut ranges: Vec<(u32, u32)> = Vec::with_capacity(prims.len() / 3 + 1);
-        let (nodes, root) = build_wide(&mut prims, &mut ids, &params, |start, leaf_ids| {
+        let (nodes, root, tree) = build_wide(&mut prims, &mut ids, &params, |start, leaf_ids| {
             let count = leaf_ids.len() as u32;
             let first = ranges.len() as u32;
             let mut s = start;
@@ -506,26 +506,23 @@ impl TriangleBvh {
             nodes[root as usize].bounds()
         };
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let (max_depth, sah_cost, leaves) = tree_stats(&nodes, root, |r| leaf_blocks(r).1 as f64);
         let bytes = nodes.len() * std::mem::size_of::<Node>()
             + blocks.len() * std::mem::size_of::<TriBlock>();
-        let used: usize = blocks
-            .iter()
-            .map(|b| b.prim.iter().filter(|&&p| p != u32::MAX).count())
-            .sum();
+        // every primitive in the tree fills one slot of one block
+        let used = prims.len();
         let stats = BvhStats {
             primitives: triangles.len(),
             primitives_in_tree: prims.len(),
             nodes: nodes.len(),
-            leaves,
+            leaves: tree.leaves,
             leaf_blocks: blocks.len(),
             leaf_fill: if blocks.is_empty() {
                 0.0
             } else {
                 used as f64 / blocks.len() as f64
             },
-            max_depth,
-            sah_cost,
+            max_depth: tree.max_depth,
+            sah_cost: tree.sah,
             bytes,
             bytes_per_triangle: bytes as f64 / triangles.len().max(1) as f64,
             build_ms,
