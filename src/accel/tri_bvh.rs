@@ -450,6 +450,28 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
     hit
 }
 
+/// Leaf blocks per task of the block fill.
+const BLOCK_CHUNK: usize = 1024;
+/// How many blocks ahead the block fill fetches the input triangles (random reads).
+const PREFETCH_BLOCKS: usize = 8;
+
+/// Asks for the cache lines of `t` (36 bytes: one or two lines).
+#[inline(always)]
+fn prefetch(t: &[Vec3; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = t.as_ptr() as *const i8;
+        // SAFETY: a prefetch never faults; both addresses are inside `t`
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(p);
+            _mm_prefetch::<_MM_HINT_T0>(p.add(std::mem::size_of::<[Vec3; 3]>() - 1));
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = t;
+}
+
 impl TriangleBvh {
     /// Builds the BVH (binned SAH, parallel with rayon). Triangles that fail
     /// [`is_valid_triangle`] (zero area in f32, non-finite vertices) are left out and
@@ -489,17 +511,27 @@ impl TriangleBvh {
             let nb = count.div_ceil(4);
             LEAF_BIT | ((nb - 1) << BLOCK_COUNT_SHIFT) | first
         });
-        let blocks: Vec<TriBlock> = ranges
-            .par_iter()
-            .with_min_len(1024)
-            .map(|&(s, n)| {
-                let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
-                for (k, &id) in ids[s as usize..(s + n) as usize].iter().enumerate() {
-                    tmp[k] = (triangles[id as usize], id);
+        let mut blocks: Vec<TriBlock> = Vec::with_capacity(ranges.len());
+        blocks.spare_capacity_mut()[..ranges.len()]
+            .par_chunks_mut(BLOCK_CHUNK)
+            .zip(ranges.par_chunks(BLOCK_CHUNK))
+            .for_each(|(out, rs)| {
+                for (j, (o, &(s, n))) in out.iter_mut().zip(rs).enumerate() {
+                    // the triangles of a block some blocks ahead are fetched meanwhile
+                    if let Some(&(s, n)) = rs.get(j + PREFETCH_BLOCKS) {
+                        for &id in &ids[s as usize..(s + n) as usize] {
+                            prefetch(&triangles[id as usize]);
+                        }
+                    }
+                    let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
+                    for (k, &id) in ids[s as usize..(s + n) as usize].iter().enumerate() {
+                        tmp[k] = (triangles[id as usize], id);
+                    }
+                    o.write(TriBlock::new(&tmp[..n as usize]));
                 }
-                TriBlock::new(&tmp[..n as usize])
-            })
-            .collect();
+            });
+        // SAFETY: the chunks cover the first `ranges.len()` entries, each written once
+        unsafe { blocks.set_len(ranges.len()) };
         let bounds = if root == EMPTY {
             Aabb::empty()
         } else {
