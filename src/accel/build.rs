@@ -751,6 +751,28 @@ fn scan_chunk_sse2(
 /// depend on the thread count.
 const PAR_CHUNK: usize = PAR_BINNING / 4;
 
+/// The primitives and ids of a node, for tasks that each exchange their own pairs of
+/// positions.
+struct Shared(*mut PrimRef, *mut u32);
+
+// SAFETY: the tasks holding it touch disjoint positions (see `partition_par`)
+unsafe impl Sync for Shared {}
+
+impl Shared {
+    /// Exchanges positions `i` and `j` of both arrays.
+    ///
+    /// # Safety
+    /// `i` and `j` are in bounds, and no other thread accesses them meanwhile.
+    #[inline(always)]
+    unsafe fn swap(&self, i: usize, j: usize) {
+        // SAFETY: as the caller promises
+        unsafe {
+            std::ptr::swap(self.0.add(i), self.0.add(j));
+            std::ptr::swap(self.1.add(i), self.1.add(j));
+        }
+    }
+}
+
 /// [`partition`] over rayon chunks, with the same result, given the size `left` of the
 /// left side (from the bin counts). Hoare's loop swaps the `j`-th right-goer before `left`
 /// (in ascending order) with the `j`-th left-goer from `left` on (in descending order): the
@@ -797,54 +819,18 @@ fn partition_par(
         return None;
     }
     from_right.reverse();
-    // Copy out the values that move, then write each into its partner's place
-    let take = |pos: &[usize]| -> Vec<(PrimRef, u32)> {
-        pos.par_iter()
-            .with_min_len(4096)
-            .map(|&i| (prims[i], ids[i]))
-            .collect()
-    };
-    let (vals_left, vals_right) = (take(&from_left), take(&from_right));
-    let (pa, pb) = prims.split_at_mut(left);
-    let (ia, ib) = ids.split_at_mut(left);
-    let put = |pc: &mut [PrimRef], ic: &mut [u32], pos: &[u32], vals: &[(PrimRef, u32)]| {
-        for (&i, &(pr, id)) in pos.iter().zip(vals) {
-            (pc[i as usize], ic[i as usize]) = (pr, id);
-        }
-    };
-    // left side, chunk c: its misplaced take the right side's values in the same order
-    let mut at = 0;
-    let mut jobs_left = Vec::with_capacity(sa.len());
-    for (_, _, pos) in &sa {
-        jobs_left.push((pos.as_slice(), &vals_right[at..at + pos.len()]));
-        at += pos.len();
-    }
-    // right side, chunk c: its misplaced (ascending) are the tail of the descending list
-    let mut end = vals_left.len();
-    let mut jobs_right = Vec::with_capacity(sb.len());
-    for (_, _, pos) in &sb {
-        jobs_right.push((pos.as_slice(), end - pos.len()..end));
-        end -= pos.len();
-    }
-    rayon::join(
-        || {
-            (pa.par_chunks_mut(PAR_CHUNK), ia.par_chunks_mut(PAR_CHUNK))
-                .into_par_iter()
-                .zip(jobs_left)
-                .for_each(|((pc, ic), (pos, vals))| put(pc, ic, pos, vals))
-        },
-        || {
-            (pb.par_chunks_mut(PAR_CHUNK), ib.par_chunks_mut(PAR_CHUNK))
-                .into_par_iter()
-                .zip(jobs_right)
-                .for_each(|((pc, ic), (pos, range))| {
-                    // the descending list's entries for this chunk, in ascending order
-                    let vals: Vec<(PrimRef, u32)> =
-                        vals_left[range].iter().rev().copied().collect();
-                    put(pc, ic, pos, &vals)
-                })
-        },
-    );
+    // Exchange the pairs, in parallel: each position is in one pair only
+    let at = Shared(prims.as_mut_ptr(), ids.as_mut_ptr());
+    from_left
+        .par_chunks(PAR_CHUNK)
+        .zip(from_right.par_chunks(PAR_CHUNK))
+        .for_each(|(l, r)| {
+            for (&i, &j) in l.iter().zip(r) {
+                // SAFETY: `i` and `j` are distinct positions in `prims` / `ids` (`i` before
+                // `left`, `j` from it on), and no other pair holds either
+                unsafe { at.swap(i, j) };
+            }
+        });
     Some((left, li, ri))
 }
 
