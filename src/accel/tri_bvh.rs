@@ -6,7 +6,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use wide::f32x4;
 
-use super::build::{Params, PrimRef, build_wide, prim_refs, tree_stats, with_workers_awake};
+use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
@@ -493,6 +493,28 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
     hit
 }
 
+/// Leaf blocks per task of the block fill.
+const BLOCK_CHUNK: usize = 1024;
+/// How many blocks ahead the block fill fetches the input triangles (random reads).
+const PREFETCH_BLOCKS: usize = 8;
+
+/// Asks for the cache lines of `t` (36 bytes: one or two lines).
+#[inline(always)]
+fn prefetch(t: &[Vec3; 3]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let p = t.as_ptr() as *const i8;
+        // SAFETY: a prefetch never faults; both addresses are inside `t`
+        unsafe {
+            _mm_prefetch::<_MM_HINT_T0>(p);
+            _mm_prefetch::<_MM_HINT_T0>(p.add(std::mem::size_of::<[Vec3; 3]>() - 1));
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = t;
+}
+
 impl TriangleBvh {
     /// Builds the BVH (binned SAH, parallel with rayon). Triangles that fail
     /// [`is_valid_triangle`] (zero area in f32, non-finite vertices) are left out and
@@ -520,7 +542,7 @@ impl TriangleBvh {
         // build, recording each block's primitive range; the blocks (random reads of the
         // input triangles) are then filled in parallel
         let mut ranges: Vec<(u32, u32)> = Vec::with_capacity(prims.len() / 3 + 1);
-        let (nodes, root) = build_wide(&mut prims, &mut ids, &params, |start, leaf_ids| {
+        let (nodes, root, tree) = build_wide(&mut prims, &mut ids, &params, |start, leaf_ids| {
             let count = leaf_ids.len() as u32;
             let first = ranges.len() as u32;
             let mut s = start;
@@ -532,43 +554,50 @@ impl TriangleBvh {
             let nb = count.div_ceil(4);
             LEAF_BIT | ((nb - 1) << BLOCK_COUNT_SHIFT) | first
         });
-        let blocks: Vec<TriBlock> = ranges
-            .par_iter()
-            .with_min_len(1024)
-            .map(|&(s, n)| {
-                let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
-                for (k, &id) in ids[s as usize..(s + n) as usize].iter().enumerate() {
-                    tmp[k] = (triangles[id as usize], id);
+        let mut blocks: Vec<TriBlock> = Vec::with_capacity(ranges.len());
+        blocks.spare_capacity_mut()[..ranges.len()]
+            .par_chunks_mut(BLOCK_CHUNK)
+            .zip(ranges.par_chunks(BLOCK_CHUNK))
+            .for_each(|(out, rs)| {
+                for (j, (o, &(s, n))) in out.iter_mut().zip(rs).enumerate() {
+                    // the triangles of a block some blocks ahead are fetched meanwhile
+                    if let Some(&(s, n)) = rs.get(j + PREFETCH_BLOCKS) {
+                        for &id in &ids[s as usize..(s + n) as usize] {
+                            prefetch(&triangles[id as usize]);
+                        }
+                    }
+                    let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
+                    for (k, &id) in ids[s as usize..(s + n) as usize].iter().enumerate() {
+                        tmp[k] = (triangles[id as usize], id);
+                    }
+                    o.write(TriBlock::new(&tmp[..n as usize]));
                 }
-                TriBlock::new(&tmp[..n as usize])
-            })
-            .collect();
+            });
+        // SAFETY: the chunks cover the first `ranges.len()` entries, each written once
+        unsafe { blocks.set_len(ranges.len()) };
         let bounds = if root == EMPTY {
             Aabb::empty()
         } else {
             nodes[root as usize].bounds()
         };
         let build_ms = t0.elapsed().as_secs_f64() * 1e3;
-        let (max_depth, sah_cost, leaves) = tree_stats(&nodes, root, |r| leaf_blocks(r).1 as f64);
         let bytes = nodes.len() * std::mem::size_of::<Node>()
             + blocks.len() * std::mem::size_of::<TriBlock>();
-        let used: usize = blocks
-            .iter()
-            .map(|b| b.prim.iter().filter(|&&p| p != u32::MAX).count())
-            .sum();
+        // every primitive in the tree fills one slot of one block
+        let used = prims.len();
         let stats = BvhStats {
             primitives: triangles.len(),
             primitives_in_tree: prims.len(),
             nodes: nodes.len(),
-            leaves,
+            leaves: tree.leaves,
             leaf_blocks: blocks.len(),
             leaf_fill: if blocks.is_empty() {
                 0.0
             } else {
                 used as f64 / blocks.len() as f64
             },
-            max_depth,
-            sah_cost,
+            max_depth: tree.max_depth,
+            sah_cost: tree.sah,
             bytes,
             bytes_per_triangle: bytes as f64 / triangles.len().max(1) as f64,
             build_ms,
