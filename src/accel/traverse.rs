@@ -110,6 +110,13 @@ fn prefetch(nodes: &[Node], r: u32) {
 /// never drop lanes).
 pub(crate) const SWITCH_LANES: u32 = 1;
 
+/// Leaf children at or below which an any-hit packet asks for all of a node's leaf blocks
+/// before its frustum test (they are tested right after it), instead of only those the test
+/// hits after it. 1 thread, alternated, occluded8: dragon +3–5 %, bunny +3–5 %, terrain
+/// +2–3 %, soup, huge, instances +2–3 %, Sponza +1–2 %; prefetching every leaf child's block
+/// early lost 1–2 % on Sponza, whose nodes have many leaf children the frustum misses.
+const EARLY_LEAVES: u32 = 2;
+
 /// `per_octant!(octant, loop_fn::<I, L>(args))` or `per_octant!(octant, I::kernel_fn(args))`:
 /// calls the copy of the function whose const octant parameter is `octant` (0 to 7).
 macro_rules! per_octant {
@@ -824,6 +831,16 @@ pub(crate) fn traverse_frustum_with<
                 break;
             }
             let node = &nodes[cur as usize];
+            // any-hit with few leaf children: their triangles are asked for before the
+            // frustum test (tested right after it), hit or not
+            let early = LEAVES_FIRST && node.leaf_mask.count_ones() <= EARLY_LEAVES;
+            if early {
+                let mut m = node.leaf_mask;
+                while m != 0 {
+                    prefetch_leaf(node.child[m.trailing_zeros() as usize]);
+                    m &= m - 1;
+                }
+            }
             let (fm, (tn, tf)) = if LEAVES_FIRST {
                 frustum_hit_span_of::<I>(fr, node, cmax)
             } else {
@@ -842,7 +859,7 @@ pub(crate) fn traverse_frustum_with<
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
                 let child = node.child[i];
-                if child & LEAF_BIT != 0 {
+                if !early && child & LEAF_BIT != 0 {
                     // the leaf's triangles load while the siblings are sorted and tested
                     prefetch_leaf(child);
                 }
