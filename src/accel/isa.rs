@@ -657,7 +657,7 @@ impl Isa for Avx512 {
 /// `std::ops::$tr` for the 8-lane AVX wrapper `$ty` (of the `avx2` and `avx512` modules below)
 /// from the AVX intrinsic `$f`. Each wrapper's comment says why its `unsafe` is sound.
 #[cfg(target_arch = "x86_64")]
-macro_rules! m256_op {
+macro_rules! lane_op {
     ($ty:ident, $tr:ident, $m:ident, $f:ident) => {
         impl std::ops::$tr for $ty {
             type Output = $ty;
@@ -860,12 +860,12 @@ mod avx2 {
     #[derive(Clone, Copy)]
     pub struct M256(pub(super) __m256);
 
-    m256_op!(M256, Add, add, _mm256_add_ps);
-    m256_op!(M256, Sub, sub, _mm256_sub_ps);
-    m256_op!(M256, Mul, mul, _mm256_mul_ps);
-    m256_op!(M256, Div, div, _mm256_div_ps);
-    m256_op!(M256, BitAnd, bitand, _mm256_and_ps);
-    m256_op!(M256, BitOr, bitor, _mm256_or_ps);
+    lane_op!(M256, Add, add, _mm256_add_ps);
+    lane_op!(M256, Sub, sub, _mm256_sub_ps);
+    lane_op!(M256, Mul, mul, _mm256_mul_ps);
+    lane_op!(M256, Div, div, _mm256_div_ps);
+    lane_op!(M256, BitAnd, bitand, _mm256_and_ps);
+    lane_op!(M256, BitOr, bitor, _mm256_or_ps);
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
     impl Lanes for M256 {
@@ -1054,10 +1054,10 @@ mod avx512 {
     #[derive(Clone, Copy)]
     struct M256k(__m256);
 
-    m256_op!(M256k, Add, add, _mm256_add_ps);
-    m256_op!(M256k, Sub, sub, _mm256_sub_ps);
-    m256_op!(M256k, Mul, mul, _mm256_mul_ps);
-    m256_op!(M256k, Div, div, _mm256_div_ps);
+    lane_op!(M256k, Add, add, _mm256_add_ps);
+    lane_op!(M256k, Sub, sub, _mm256_sub_ps);
+    lane_op!(M256k, Mul, mul, _mm256_mul_ps);
+    lane_op!(M256k, Div, div, _mm256_div_ps);
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
     impl Lanes for M256k {
@@ -1103,10 +1103,10 @@ mod avx512 {
     #[derive(Clone, Copy)]
     struct M512k(__m512);
 
-    m256_op!(M512k, Add, add, _mm512_add_ps);
-    m256_op!(M512k, Sub, sub, _mm512_sub_ps);
-    m256_op!(M512k, Mul, mul, _mm512_mul_ps);
-    m256_op!(M512k, Div, div, _mm512_div_ps);
+    lane_op!(M512k, Add, add, _mm512_add_ps);
+    lane_op!(M512k, Sub, sub, _mm512_sub_ps);
+    lane_op!(M512k, Mul, mul, _mm512_mul_ps);
+    lane_op!(M512k, Div, div, _mm512_div_ps);
 
     // SAFETY (every `unsafe` block of this impl): see the type's comment.
     impl Lanes for M512k {

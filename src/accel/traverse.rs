@@ -86,22 +86,36 @@ impl<T: Copy, const N: usize> Slots<T, N> {
     }
 }
 
-/// Hints the cache to load interior node `r` (no-op for leaves / other targets).
+/// Hints the cache to load every cache line `x` can span: one prefetch per 64 bytes from its
+/// start and, unless `T` is cache-line aligned, one at its last byte (it may straddle one more
+/// line). The offsets are constants of `T`. No-op on other targets.
 #[inline(always)]
-fn prefetch(nodes: &[Node], r: u32) {
+pub(crate) fn prefetch_lines<T>(x: &T) {
     #[cfg(target_arch = "x86_64")]
-    if r & LEAF_BIT == 0
-        && let Some(n) = nodes.get(r as usize)
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p = n as *const Node as *const i8;
-        // SAFETY: prefetching never faults; `p` points into `nodes`.
-        for line in 0..std::mem::size_of::<Node>() / 64 {
+        let p = x as *const T as *const i8;
+        let size = size_of::<T>();
+        // SAFETY (both blocks): prefetching never faults; every address is inside `x`
+        for line in 0..size.div_ceil(64) {
             unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(64 * line)) };
+        }
+        if align_of::<T>() < 64 && size > 0 {
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(size - 1)) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (nodes, r);
+    let _ = x;
+}
+
+/// Hints the cache to load interior node `r` (no-op for leaves).
+#[inline(always)]
+fn prefetch(nodes: &[Node], r: u32) {
+    if r & LEAF_BIT == 0
+        && let Some(n) = nodes.get(r as usize)
+    {
+        prefetch_lines(n);
+    }
 }
 
 /// Lanes at or below which a packet continues as single rays. 1 (a lone ray is tighter than

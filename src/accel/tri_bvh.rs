@@ -10,8 +10,8 @@ use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
-    PacketRays, frustum_with, lane_ray, octant_groups, traverse_frustum_with, traverse_packet_with,
-    traverse_with,
+    PacketRays, frustum_with, lane_ray, octant_groups, prefetch_lines, traverse_frustum_with,
+    traverse_packet_with, traverse_with,
 };
 use super::triangle::{TriBlock, WoopRay, WoopRay4, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
@@ -311,8 +311,8 @@ fn set_lanes<V: Vec8>(a: &mut [f32; PACKET_LANES], new: V, bits: u32) {
     *a = new.select(V::load(a), bits).store();
 }
 
-/// Runs `slot(j, woop8 of slot j)` over the used slots of block `b` in order, until it returns
-/// `true`: with [`Isa::PAIRED_WOOP8`] two slots per [`Isa::woop8_pair`] (one 16-lane test with
+/// Runs `slot(j, woop8 of slot j)` over the used slots of block `b` that some lane hits, in
+/// order, until it returns `true`: with [`Isa::PAIRED_WOOP8`] two slots per [`Isa::woop8_pair`] (one 16-lane test with
 /// AVX-512; a pair that no lane hits is skipped whole), else one [`Isa::woop8`] per slot.
 #[inline(always)]
 fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
@@ -373,9 +373,6 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                 b,
                 #[inline(always)]
                 |j, (ok, t, v, w, det)| {
-                    if ok == 0 {
-                        return false;
-                    }
                     let prim = b.prim[j];
                     let bt = I::V8::load(&best.t);
                     let m = ok & lanes & t.gt(tmin) & bt.ge(t);
@@ -498,23 +495,6 @@ const BLOCK_CHUNK: usize = 1024;
 /// How many blocks ahead the block fill fetches the input triangles (random reads).
 const PREFETCH_BLOCKS: usize = 8;
 
-/// Asks for the cache lines of `t` (36 bytes: one or two lines).
-#[inline(always)]
-fn prefetch(t: &[Vec3; 3]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p = t.as_ptr() as *const i8;
-        // SAFETY: a prefetch never faults; both addresses are inside `t`
-        unsafe {
-            _mm_prefetch::<_MM_HINT_T0>(p);
-            _mm_prefetch::<_MM_HINT_T0>(p.add(std::mem::size_of::<[Vec3; 3]>() - 1));
-        }
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = t;
-}
-
 impl TriangleBvh {
     /// Builds the BVH (binned SAH, parallel with rayon). Triangles that fail
     /// [`is_valid_triangle`] (zero area in f32, non-finite vertices) are left out and
@@ -563,7 +543,7 @@ impl TriangleBvh {
                     // the triangles of a block some blocks ahead are fetched meanwhile
                     if let Some(&(s, n)) = rs.get(j + PREFETCH_BLOCKS) {
                         for &id in &ids[s as usize..(s + n) as usize] {
-                            prefetch(&triangles[id as usize]);
+                            prefetch_lines(&triangles[id as usize]);
                         }
                     }
                     let mut tmp = [([Vec3::ZERO; 3], 0u32); 4];
@@ -659,20 +639,9 @@ impl TriangleBvh {
     /// Hints the cache to load the (first) block of leaf `r`.
     #[inline(always)]
     fn prefetch_leaf(&self, r: u32) {
-        #[cfg(target_arch = "x86_64")]
         if let Some(b) = self.blocks.get(leaf_blocks(r).0) {
-            use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-            let p = b as *const TriBlock as *const i8;
-            // SAFETY: prefetching never faults; the 4 addresses reach every line of `b` (160 bytes).
-            unsafe {
-                _mm_prefetch::<_MM_HINT_T0>(p);
-                _mm_prefetch::<_MM_HINT_T0>(p.add(64));
-                _mm_prefetch::<_MM_HINT_T0>(p.add(128));
-                _mm_prefetch::<_MM_HINT_T0>(p.add(size_of::<TriBlock>() - 1));
-            }
+            prefetch_lines(b);
         }
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = r;
     }
 
     #[inline(always)]
