@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 
 use wide::{f32x4, f32x8};
 
-use super::node::{CULL_MARGIN, Frustum, Node, NodeRay, NodeRay8, WIDTH, child_key, flat};
+use super::node::{CULL_MARGIN, Frustum, Node, NodeRay, NodeRay8, WIDTH, flat};
 use super::traverse::lane_mask;
 use super::triangle::{WoopRay8, woop8};
 
@@ -348,16 +348,6 @@ pub(crate) trait Isa {
     /// caller's, kept across its loop, so that the 32-byte store lands in aligned memory).
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32, tn: &mut ChildLanes<f32>)
     -> u32;
-    /// [`Isa::node_hit`] for any-hit queries, which visit the children longest stretch of
-    /// the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
-    /// minus exit distance, the exit clamped to `cull`), computed in vector lanes, written to
-    /// `keys` (as `tn` of [`Isa::node_hit`]).
-    fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut ChildLanes<u32>,
-    ) -> u32;
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     /// `OCT` must equal `fr.oct`.
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
@@ -432,18 +422,6 @@ impl Isa for Sse2 {
         mask
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut ChildLanes<u32>,
-    ) -> u32 {
-        let (mask, t, f) = nr.hit_oct_span::<OCT>(n, cull);
-        let (t, f) = (flat(t), flat(f));
-        *keys = ChildLanes(std::array::from_fn(|i| child_key(t[i] - f[i], i)));
-        mask
-    }
-    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         let (mask, t) = fr.hit::<OCT>(n, cull);
         (mask, flat(t))
@@ -499,16 +477,6 @@ impl Isa for Counting {
         Sse2::node_hit::<OCT>(nr, n, cull, tn)
     }
     #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut ChildLanes<u32>,
-    ) -> u32 {
-        Self::count();
-        Sse2::node_hit_keys::<OCT>(nr, n, cull, keys)
-    }
-    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Self::count();
         Sse2::frustum_hit::<OCT>(fr, n, cull)
@@ -550,16 +518,6 @@ impl Isa for Avx2 {
     ) -> u32 {
         // SAFETY: see the type's comment (AVX2 is present whenever this runs).
         unsafe { avx2::node_hit::<OCT>(nr, n, cull, tn) }
-    }
-    #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut ChildLanes<u32>,
-    ) -> u32 {
-        // SAFETY: as above.
-        unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull, keys) }
     }
     #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -619,15 +577,6 @@ impl Isa for Avx512 {
         tn: &mut ChildLanes<f32>,
     ) -> u32 {
         Avx2::node_hit::<OCT>(nr, n, cull, tn)
-    }
-    #[inline(always)]
-    fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut ChildLanes<u32>,
-    ) -> u32 {
-        Avx2::node_hit_keys::<OCT>(nr, n, cull, keys)
     }
     #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
@@ -724,30 +673,6 @@ mod avx2 {
         // SAFETY: `ChildLanes` is 32-byte aligned and holds 8 floats.
         unsafe { _mm256_store_ps(tn.0.as_mut_ptr(), tnear) };
         mask
-    }
-
-    // `target_feature` (not `inline(always)`): as above
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub unsafe fn node_hit_keys<const OCT: u32>(
-        nr: &NodeRay,
-        n: &Node,
-        cull: f32,
-        keys: &mut super::ChildLanes<u32>,
-    ) -> u32 {
-        unsafe {
-            let (mask, tnear, tfar) = node_span::<OCT>(nr, n, cull);
-            // `child_key` in the lanes: ordered bits of `tn - tf`, low 3 bits the slot
-            let b = _mm256_castps_si256(_mm256_sub_ps(tnear, tfar));
-            let flip = _mm256_or_si256(_mm256_srai_epi32::<31>(b), _mm256_set1_epi32(i32::MIN));
-            let key = _mm256_or_si256(
-                _mm256_and_si256(_mm256_xor_si256(b, flip), _mm256_set1_epi32(!7)),
-                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
-            );
-            // `ChildLanes` is 32-byte aligned and holds 8 u32
-            _mm256_store_si256(keys.0.as_mut_ptr() as *mut __m256i, key);
-            mask
-        }
     }
 
     /// The hit mask, entry and exit distances of the 8 children, in registers.

@@ -190,10 +190,12 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 
 /// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
 /// hit ends the query without descending: a large occluder high in the tree is found at
-/// once); the interior ones are visited longest stretch of the ray inside first, as the
-/// likeliest to hold a hit (Sponza: 3.5 node visits per ray against 8.1 front to back). The
-/// stack holds references only: an any-hit query never lowers the culling distance, so
-/// nothing is culled on pop, and the sort keys are integers.
+/// once); the interior ones are visited back to front along the node's axis (the children's
+/// slots are ordered along it, so the order costs no sort keys and no compare: Zen 5, 1
+/// thread, occluded1 +12 to +17 % on thin, soup, Sponza, teapot and bunny against the longest
+/// stretch of the ray inside first, which visits fewer nodes on Sponza, 3.5 against 3.8 per
+/// ray, but pays for a key per child and a sort). The stack holds references only: an any-hit
+/// query never lowers the culling distance, so nothing is culled on pop.
 #[inline(always)]
 fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
@@ -203,7 +205,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     mut leaf: L,
 ) {
     let mut stack: Stack<u32, STACK_SIZE> = Stack::new();
-    let mut keys = ChildLanes([0u32; WIDTH]);
+    let mut tn = ChildLanes([0f32; WIDTH]);
     let mut cur = start;
     loop {
         if cur & LEAF_BIT != 0 {
@@ -212,7 +214,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
         } else {
             let node = &nodes[cur as usize];
-            let mask = I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys);
+            let mask = I::node_hit::<OCT>(nr, node, *cull, &mut tn);
             let mut leaves = mask & node.leaf_mask;
             let inner = mask & !node.leaf_mask;
             if leaves != 0 {
@@ -231,38 +233,26 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 }
             }
             if inner != 0 {
-                let i0 = inner.trailing_zeros() as usize;
-                let rest = inner & (inner - 1);
-                if rest == 0 {
-                    cur = node.child[i0];
-                    continue;
-                }
-                if rest & (rest - 1) == 0 {
-                    // two children (the commonest case): one compare of their keys
-                    let i1 = rest.trailing_zeros() as usize;
-                    let (first, second) = if keys[i0] < keys[i1] {
-                        (i0, i1)
-                    } else {
-                        (i1, i0)
-                    };
-                    stack.push(node.child[second]);
-                    cur = node.child[first];
-                    continue;
-                }
-                // longest stretch inside first
-                let mut c = [0u32; WIDTH];
-                let mut k = 0;
+                // back to front: the highest slot first when the ray runs towards +axis
                 let mut m = inner;
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
+                if (OCT >> node.axis) & 1 == 0 {
+                    let far = 31 - inner.leading_zeros();
+                    m &= !(1 << far);
+                    while m != 0 {
+                        stack.push(node.child[m.trailing_zeros() as usize]);
+                        m &= m - 1;
+                    }
+                    cur = node.child[far as usize];
+                } else {
+                    let far = inner.trailing_zeros();
                     m &= m - 1;
-                    insert_key(&mut c, k, keys[i]);
-                    k += 1;
+                    while m != 0 {
+                        let i = 31 - m.leading_zeros();
+                        stack.push(node.child[i as usize]);
+                        m &= !(1 << i);
+                    }
+                    cur = node.child[far as usize];
                 }
-                for &e in c[1..k].iter().rev() {
-                    stack.push(node.child[(e & 7) as usize]);
-                }
-                cur = node.child[(c[0] & 7) as usize];
                 continue;
             }
         }
