@@ -351,8 +351,6 @@ pub(crate) trait Isa {
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     /// `OCT` must equal `fr.oct`.
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
-    /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
-    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
     /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
@@ -398,9 +396,6 @@ impl<T> std::ops::Deref for ChildLanes<T> {
 /// The 8-lane triangle test's hit mask and `t`, `v`, `w`, `det` per lane.
 pub(crate) type Woop8<V> = (u32, V, V, V, V);
 
-/// Entry and exit distances of a node's children.
-pub(crate) type Span = ([f32; WIDTH], [f32; WIDTH]);
-
 /// The portable kernels.
 pub(crate) struct Sse2;
 
@@ -425,11 +420,6 @@ impl Isa for Sse2 {
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         let (mask, t) = fr.hit::<OCT>(n, cull);
         (mask, flat(t))
-    }
-    #[inline(always)]
-    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        let (mask, t, f) = fr.hit_span::<OCT>(n, cull);
-        (mask, (flat(t), flat(f)))
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -482,11 +472,6 @@ impl Isa for Counting {
         Sse2::frustum_hit::<OCT>(fr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        Self::count();
-        Sse2::frustum_hit_span::<OCT>(fr, n, cull)
-    }
-    #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
         Sse2::lanes_hit(r8, n, i, cull)
     }
@@ -523,11 +508,6 @@ impl Isa for Avx2 {
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: as above.
         unsafe { avx2::frustum_hit::<OCT>(fr, n, cull) }
-    }
-    #[inline(always)]
-    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        // SAFETY: as above.
-        unsafe { avx2::frustum_hit_span::<OCT>(fr, n, cull) }
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -583,10 +563,6 @@ impl Isa for Avx512 {
         Avx2::frustum_hit::<OCT>(fr, n, cull)
     }
     #[inline(always)]
-    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-        Avx2::frustum_hit_span::<OCT>(fr, n, cull)
-    }
-    #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
         // SAFETY: see the type's comment (AVX-512 is present whenever this runs).
         unsafe { avx512::lanes_hit(r8, n, i, cull) }
@@ -631,7 +607,6 @@ mod avx2 {
         FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH, far_plane, near_plane,
     };
     use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
-    use super::Span;
 
     /// Loads 8 floats (any alignment).
     #[inline(always)]
@@ -717,18 +692,6 @@ mod avx2 {
         n: &Node,
         cull: f32,
     ) -> (u32, [f32; WIDTH]) {
-        let (mask, (tnear, _)) = unsafe { frustum_hit_span::<OCT>(fr, n, cull) };
-        (mask, tnear)
-    }
-
-    // `target_feature` (not `inline(always)`): as above
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
-    pub unsafe fn frustum_hit_span<const OCT: u32>(
-        fr: &Frustum,
-        n: &Node,
-        cull: f32,
-    ) -> (u32, Span) {
         debug_assert_eq!(u32::from(fr.oct), OCT);
         unsafe {
             let mut tnear = _mm256_set1_ps(fr.tmin);
@@ -747,7 +710,7 @@ mod avx2 {
                 _mm256_set1_ps(cull),
             );
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
-            (mask, (store(tnear), store(tfar)))
+            (mask, store(tnear))
         }
     }
 

@@ -10,7 +10,7 @@ use std::mem::MaybeUninit;
 use wide::f32x8;
 
 use super::build::STACK_SIZE;
-use super::isa::{ChildLanes, Isa, Span, Sse2, Vec8};
+use super::isa::{ChildLanes, Isa, Sse2, Vec8};
 use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, child_key};
 use super::{PACKET_LANES, RayPacket};
 
@@ -591,12 +591,6 @@ pub(crate) fn frustum_hit_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32,
     per_octant!(fr.oct, I::frustum_hit(fr, n, cull))
 }
 
-/// [`Isa::frustum_hit_span`] for the frustum's octant chosen at run time.
-#[inline(always)]
-fn frustum_hit_span_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
-    per_octant!(fr.oct, I::frustum_hit_span(fr, n, cull))
-}
-
 /// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back), in
 /// closest-hit order, or with `ANY_HIT` in the any-hit order of [`traverse_with`].
 #[inline(always)]
@@ -845,12 +839,69 @@ pub(crate) fn traverse_frustum_with<
                     m &= m - 1;
                 }
             }
-            let (fm, (tn, tf)) = if LEAVES_FIRST {
-                frustum_hit_span_of::<I>(fr, node, cmax)
-            } else {
+            if LEAVES_FIRST {
                 let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
-                (fm, (tn, [0.0; WIDTH]))
-            };
+                // the leaf children hit (those whose lanes' boxes are hit, with `r8`)
+                let mut leaves = fm & node.leaf_mask;
+                let inner = fm & !node.leaf_mask;
+                let mut lms = [alive; WIDTH];
+                let mut m = leaves;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if !early {
+                        // the leaf's triangles load while the siblings are tested
+                        prefetch_leaf(node.child[i]);
+                    }
+                    if let Some(r8) = r8 {
+                        let lm = I::lanes_hit(r8, node, i, cull8.wide()) & alive;
+                        if lm == 0 {
+                            leaves &= !(1 << i);
+                        }
+                        lms[i] = lm;
+                    }
+                }
+                if leaves | inner == 0 {
+                    break;
+                }
+                // visited: the leaves in slot order, then the interior children back to front
+                // along the node's axis (slots are ordered along it, slot 0 lowest); pushed in
+                // the reverse of that order, the first one not pushed
+                let first = if leaves != 0 {
+                    leaves.trailing_zeros()
+                } else if (u32::from(fr.oct) >> node.axis) & 1 == 0 {
+                    31 - inner.leading_zeros()
+                } else {
+                    inner.trailing_zeros()
+                };
+                let mut m = inner & !(1 << first);
+                if (u32::from(fr.oct) >> node.axis) & 1 == 0 {
+                    // towards +axis: the lowest slot is the nearest, pushed first
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        prefetch(nodes, node.child[i]);
+                        stack.push(&mut sp, (node.child[i], tn[i], alive));
+                    }
+                } else {
+                    while m != 0 {
+                        let i = (31 - m.leading_zeros()) as usize;
+                        m &= !(1 << i);
+                        prefetch(nodes, node.child[i]);
+                        stack.push(&mut sp, (node.child[i], tn[i], alive));
+                    }
+                }
+                let mut m = leaves & !(1 << first);
+                while m != 0 {
+                    let i = (31 - m.leading_zeros()) as usize;
+                    m &= !(1 << i);
+                    stack.push(&mut sp, (node.child[i], tn[i], lms[i]));
+                }
+                cur = node.child[first as usize];
+                cur_lanes = lms[first as usize];
+                continue;
+            }
+            let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
             if fm == 0 {
                 break;
             }
@@ -878,16 +929,8 @@ pub(crate) fn traverse_frustum_with<
                         alive
                     };
                 }
-                // sort key: the entry distance; with LEAVES_FIRST the leaves, then the longest
-                // stretch inside
-                let key = if !LEAVES_FIRST {
-                    tn[i]
-                } else if child & LEAF_BIT != 0 {
-                    f32::NEG_INFINITY
-                } else {
-                    tn[i] - tf[i]
-                };
-                insert_by_key(&mut c, k, key, i);
+                // sort key: the entry distance
+                insert_by_key(&mut c, k, tn[i], i);
                 k += 1;
             }
             if k == 0 {
