@@ -724,10 +724,13 @@ fn insert_key(c: &mut [u32; WIDTH], k: usize, e: u32) {
 /// live the rest of the traversal continues per lane. Incoherent groups are traced
 /// per lane.
 ///
-/// With `LEAVES_FIRST` (any-hit queries) the leaf
-/// children of a node are visited before its interior children, those in the order of the
-/// longest stretch of the frustum inside them, and lanes left to finish one by one are traced
-/// in the any-hit order of [`traverse_with`].
+/// With `LEAVES_FIRST` (any-hit queries) the leaf children of a node are visited before its
+/// interior children, the leaves in slot order, the interior ones back to front along the
+/// node's axis by the frustum's octant (as single any-hit rays: no sort keys, no insertion
+/// sort; Zen 5, 1 thread, occluded8 +15 % on Sponza, +4 to +8 % on bunny, terrain and dragon
+/// at 1080p against the longest stretch of the frustum inside first, though Sponza visits
+/// 3.98 nodes and 2.00 leaves per packet against 3.79 and 1.72), and lanes left to finish
+/// one by one are traced in the any-hit order of [`traverse_with`].
 #[inline(always)]
 pub(crate) fn traverse_packet_with<
     I: Isa,
