@@ -303,27 +303,42 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 cur = node.child[near];
                 continue;
             }
-            let mut c = [(0f32, 0u32); WIDTH];
-            let mut k = 0;
-            let mut m = mask;
+            // three or more: the nearest and the second nearest first (one scan), the others
+            // pushed below them so that they pop front to back along the node's axis (slot
+            // order) instead of sorted (with three children that is the sorted order)
+            let i1 = rest.trailing_zeros() as usize;
+            let (mut near, mut second) = if tn[i0] <= tn[i1] { (i0, i1) } else { (i1, i0) };
+            let mut m = rest & (rest - 1);
             while m != 0 {
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
-                // insertion into ascending order
-                let e = (tn[i], node.child[i]);
-                let mut j = k;
-                while j > 0 && c[j - 1].0 > e.0 {
-                    c[j] = c[j - 1];
-                    j -= 1;
+                if tn[i] < tn[near] {
+                    second = near;
+                    near = i;
+                } else if tn[i] < tn[second] {
+                    second = i;
                 }
-                c[j] = e;
-                k += 1;
             }
-            for e in c[1..k].iter().rev() {
-                prefetch(nodes, e.1);
-                stack.push((e.1, e.0));
+            let mut m = mask & !(1 << near) & !(1 << second);
+            if (OCT >> node.axis) & 1 == 0 {
+                // towards +axis: the highest slot pushed first
+                while m != 0 {
+                    let i = (31 - m.leading_zeros()) as usize;
+                    m &= !(1 << i);
+                    prefetch(nodes, node.child[i]);
+                    stack.push((node.child[i], tn[i]));
+                }
+            } else {
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    prefetch(nodes, node.child[i]);
+                    stack.push((node.child[i], tn[i]));
+                }
             }
-            cur = c[0].1;
+            prefetch(nodes, node.child[second]);
+            stack.push((node.child[second], tn[second]));
+            cur = node.child[near];
         }
         // pop, culling entries behind the current closest hit
         loop {
