@@ -20,7 +20,7 @@ use std::sync::OnceLock;
 
 use wide::{f32x4, f32x8};
 
-use super::node::{CULL_MARGIN, Frustum, Node, NodeRay, NodeRay8, WIDTH, flat};
+use super::node::{CULL_MARGIN, Frustum, Node, NodeRay, NodeRay8, WIDTH, child_key, flat};
 use super::traverse::lane_mask;
 use super::triangle::{WoopRay8, woop8};
 
@@ -348,9 +348,21 @@ pub(crate) trait Isa {
     /// caller's, kept across its loop, so that the 32-byte store lands in aligned memory).
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32, tn: &mut ChildLanes<f32>)
     -> u32;
+    /// [`Isa::node_hit`] for any-hit queries, which visit the children longest stretch of
+    /// the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
+    /// minus exit distance, the exit clamped to `cull`), computed in vector lanes, written to
+    /// `keys` (as `tn` of [`Isa::node_hit`]).
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32;
     /// A packet's frustum against the child boxes (see [`Frustum::hit`]).
     /// `OCT` must equal `fr.oct`.
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]);
+    /// [`Isa::frustum_hit`], also returning the exit distances' upper bounds.
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span);
     /// 8 rays against child `i` of `n` (see [`NodeRay8::hit1`]): the lane mask.
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32;
     /// 8-lane triangle test (see [`woop8`]), `t`, `v`, `w`, `det` in the lanes [`Isa::V8`].
@@ -396,6 +408,9 @@ impl<T> std::ops::Deref for ChildLanes<T> {
 /// The 8-lane triangle test's hit mask and `t`, `v`, `w`, `det` per lane.
 pub(crate) type Woop8<V> = (u32, V, V, V, V);
 
+/// Entry and exit distances of a node's children.
+pub(crate) type Span = ([f32; WIDTH], [f32; WIDTH]);
+
 /// The portable kernels.
 pub(crate) struct Sse2;
 
@@ -417,9 +432,26 @@ impl Isa for Sse2 {
         mask
     }
     #[inline(always)]
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
+        let (mask, t, f) = nr.hit_oct_span::<OCT>(n, cull);
+        let (t, f) = (flat(t), flat(f));
+        *keys = ChildLanes(std::array::from_fn(|i| child_key(t[i] - f[i], i)));
+        mask
+    }
+    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         let (mask, t) = fr.hit::<OCT>(n, cull);
         (mask, flat(t))
+    }
+    #[inline(always)]
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        let (mask, t, f) = fr.hit_span::<OCT>(n, cull);
+        (mask, (flat(t), flat(f)))
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -467,9 +499,24 @@ impl Isa for Counting {
         Sse2::node_hit::<OCT>(nr, n, cull, tn)
     }
     #[inline(always)]
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
+        Self::count();
+        Sse2::node_hit_keys::<OCT>(nr, n, cull, keys)
+    }
+    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Self::count();
         Sse2::frustum_hit::<OCT>(fr, n, cull)
+    }
+    #[inline(always)]
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        Self::count();
+        Sse2::frustum_hit_span::<OCT>(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -505,9 +552,24 @@ impl Isa for Avx2 {
         unsafe { avx2::node_hit::<OCT>(nr, n, cull, tn) }
     }
     #[inline(always)]
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
+        // SAFETY: as above.
+        unsafe { avx2::node_hit_keys::<OCT>(nr, n, cull, keys) }
+    }
+    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         // SAFETY: as above.
         unsafe { avx2::frustum_hit::<OCT>(fr, n, cull) }
+    }
+    #[inline(always)]
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        // SAFETY: as above.
+        unsafe { avx2::frustum_hit_span::<OCT>(fr, n, cull) }
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -559,8 +621,21 @@ impl Isa for Avx512 {
         Avx2::node_hit::<OCT>(nr, n, cull, tn)
     }
     #[inline(always)]
+    fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut ChildLanes<u32>,
+    ) -> u32 {
+        Avx2::node_hit_keys::<OCT>(nr, n, cull, keys)
+    }
+    #[inline(always)]
     fn frustum_hit<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, [f32; WIDTH]) {
         Avx2::frustum_hit::<OCT>(fr, n, cull)
+    }
+    #[inline(always)]
+    fn frustum_hit_span<const OCT: u32>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+        Avx2::frustum_hit_span::<OCT>(fr, n, cull)
     }
     #[inline(always)]
     fn lanes_hit(r8: &NodeRay8, n: &Node, i: usize, cull: f32x8) -> u32 {
@@ -607,6 +682,7 @@ mod avx2 {
         FAR_SCALE, Frustum, Node, NodeRay, NodeRay8, WIDTH, far_plane, near_plane,
     };
     use super::super::triangle::{Lanes, WoopRay8, woop_lanes};
+    use super::Span;
 
     /// Loads 8 floats (any alignment).
     #[inline(always)]
@@ -648,6 +724,30 @@ mod avx2 {
         // SAFETY: `ChildLanes` is 32-byte aligned and holds 8 floats.
         unsafe { _mm256_store_ps(tn.0.as_mut_ptr(), tnear) };
         mask
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn node_hit_keys<const OCT: u32>(
+        nr: &NodeRay,
+        n: &Node,
+        cull: f32,
+        keys: &mut super::ChildLanes<u32>,
+    ) -> u32 {
+        unsafe {
+            let (mask, tnear, tfar) = node_span::<OCT>(nr, n, cull);
+            // `child_key` in the lanes: ordered bits of `tn - tf`, low 3 bits the slot
+            let b = _mm256_castps_si256(_mm256_sub_ps(tnear, tfar));
+            let flip = _mm256_or_si256(_mm256_srai_epi32::<31>(b), _mm256_set1_epi32(i32::MIN));
+            let key = _mm256_or_si256(
+                _mm256_and_si256(_mm256_xor_si256(b, flip), _mm256_set1_epi32(!7)),
+                _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+            );
+            // `ChildLanes` is 32-byte aligned and holds 8 u32
+            _mm256_store_si256(keys.0.as_mut_ptr() as *mut __m256i, key);
+            mask
+        }
     }
 
     /// The hit mask, entry and exit distances of the 8 children, in registers.
@@ -692,6 +792,18 @@ mod avx2 {
         n: &Node,
         cull: f32,
     ) -> (u32, [f32; WIDTH]) {
+        let (mask, (tnear, _)) = unsafe { frustum_hit_span::<OCT>(fr, n, cull) };
+        (mask, tnear)
+    }
+
+    // `target_feature` (not `inline(always)`): as above
+    #[target_feature(enable = "avx2,fma")]
+    #[inline]
+    pub unsafe fn frustum_hit_span<const OCT: u32>(
+        fr: &Frustum,
+        n: &Node,
+        cull: f32,
+    ) -> (u32, Span) {
         debug_assert_eq!(u32::from(fr.oct), OCT);
         unsafe {
             let mut tnear = _mm256_set1_ps(fr.tmin);
@@ -710,7 +822,7 @@ mod avx2 {
                 _mm256_set1_ps(cull),
             );
             let mask = _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OS>(tnear, tfar)) as u32;
-            (mask, store(tnear))
+            (mask, (store(tnear), store(tfar)))
         }
     }
 

@@ -10,7 +10,7 @@ use std::mem::MaybeUninit;
 use wide::f32x8;
 
 use super::build::STACK_SIZE;
-use super::isa::{ChildLanes, Isa, Sse2, Vec8};
+use super::isa::{ChildLanes, Isa, Span, Sse2, Vec8};
 use super::node::{EMPTY, FAR_SCALE, Frustum, LEAF_BIT, Node, NodeRay, NodeRay8, WIDTH, child_key};
 use super::{PACKET_LANES, RayPacket};
 
@@ -190,12 +190,15 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 
 /// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
 /// hit ends the query without descending: a large occluder high in the tree is found at
-/// once); the interior ones are visited back to front along the node's axis (the children's
-/// slots are ordered along it, so the order costs no sort keys and no compare: Zen 5, 1
-/// thread, occluded1 +12 to +17 % on thin, soup, Sponza, teapot and bunny against the longest
-/// stretch of the ray inside first, which visits fewer nodes on Sponza, 3.5 against 3.8 per
-/// ray, but pays for a key per child and a sort). The stack holds references only: an any-hit
-/// query never lowers the culling distance, so nothing is culled on pop.
+/// once). The interior children of the first node (the root) are visited longest stretch of
+/// the ray inside first, the likeliest to hold a hit; below it, back to front along the
+/// node's axis (the children's slots are ordered along it), which costs no sort keys and no
+/// compare on the node-to-node chain. Zen 5, 1 thread, occluded1: thin +18 %, and on four
+/// views of Sponza 6 % less time in all than either order alone (the root's choice decides
+/// between a wall and an arch; the cheap order alone lost 30 % on one view, the keys
+/// everywhere cost the mostly-missing rays of the thin and soup meshes 15–20 %). The stack
+/// holds references only: an any-hit query never lowers the culling distance, so nothing is
+/// culled on pop.
 #[inline(always)]
 fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
@@ -206,6 +209,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
 ) {
     let mut stack: Stack<u32, STACK_SIZE> = Stack::new();
     let mut tn = ChildLanes([0f32; WIDTH]);
+    let mut keys = ChildLanes([0u32; WIDTH]);
     let mut cur = start;
     loop {
         if cur & LEAF_BIT != 0 {
@@ -214,7 +218,12 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
         } else {
             let node = &nodes[cur as usize];
-            let mask = I::node_hit::<OCT>(nr, node, *cull, &mut tn);
+            let at_root = cur == start;
+            let mask = if at_root {
+                I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys)
+            } else {
+                I::node_hit::<OCT>(nr, node, *cull, &mut tn)
+            };
             let mut leaves = mask & node.leaf_mask;
             let inner = mask & !node.leaf_mask;
             if leaves != 0 {
@@ -231,6 +240,23 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 if leaf(node.child[i], cull) {
                     return;
                 }
+            }
+            if inner != 0 && at_root {
+                // longest stretch inside first
+                let mut c = [0u32; WIDTH];
+                let mut k = 0;
+                let mut m = inner;
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    insert_key(&mut c, k, keys[i]);
+                    k += 1;
+                }
+                for &e in c[1..k].iter().rev() {
+                    stack.push(node.child[(e & 7) as usize]);
+                }
+                cur = node.child[(c[0] & 7) as usize];
+                continue;
             }
             if inner != 0 {
                 // back to front: the highest slot first when the ray runs towards +axis
@@ -606,6 +632,12 @@ pub(crate) fn frustum_hit_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32,
     per_octant!(fr.oct, I::frustum_hit(fr, n, cull))
 }
 
+/// [`Isa::frustum_hit_span`] for the frustum's octant chosen at run time.
+#[inline(always)]
+fn frustum_hit_span_of<I: Isa>(fr: &Frustum, n: &Node, cull: f32) -> (u32, Span) {
+    per_octant!(fr.oct, I::frustum_hit_span(fr, n, cull))
+}
+
 /// Per-lane single-ray traversal of `lanes` from `start` (the incoherent fall-back), in
 /// closest-hit order, or with `ANY_HIT` in the any-hit order of [`traverse_with`].
 #[inline(always)]
@@ -740,12 +772,11 @@ fn insert_key(c: &mut [u32; WIDTH], k: usize, e: u32) {
 /// per lane.
 ///
 /// With `LEAVES_FIRST` (any-hit queries) the leaf children of a node are visited before its
-/// interior children, the leaves in slot order, the interior ones back to front along the
-/// node's axis by the frustum's octant (as single any-hit rays: no sort keys, no insertion
-/// sort; Zen 5, 1 thread, occluded8 +15 % on Sponza, +4 to +8 % on bunny, terrain and dragon
-/// at 1080p against the longest stretch of the frustum inside first, though Sponza visits
-/// 3.98 nodes and 2.00 leaves per packet against 3.79 and 1.72), and lanes left to finish
-/// one by one are traced in the any-hit order of [`traverse_with`].
+/// interior children, the leaves in slot order; the interior children of the root longest
+/// stretch of the frustum inside first, below the root back to front along the node's axis
+/// by the frustum's octant (as single any-hit rays: no sort keys and no insertion sort where
+/// most nodes are visited, the geometry-aware choice where it decides most), and lanes left
+/// to finish one by one are traced in the any-hit order of [`traverse_with`].
 #[inline(always)]
 pub(crate) fn traverse_packet_with<
     I: Isa,
@@ -857,7 +888,8 @@ pub(crate) fn traverse_frustum_with<
                     m &= m - 1;
                 }
             }
-            if LEAVES_FIRST {
+            // any-hit below the root: leaves, then back to front (the root: longest stretch)
+            if LEAVES_FIRST && cur != root {
                 let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
                 // the leaf children hit (those whose lanes' boxes are hit, with `r8`)
                 let mut leaves = fm & node.leaf_mask;
@@ -919,7 +951,12 @@ pub(crate) fn traverse_frustum_with<
                 cur_lanes = lms[first as usize];
                 continue;
             }
-            let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
+            let (fm, (tn, tf)) = if LEAVES_FIRST {
+                frustum_hit_span_of::<I>(fr, node, cmax)
+            } else {
+                let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
+                (fm, (tn, [0.0; WIDTH]))
+            };
             if fm == 0 {
                 break;
             }
@@ -947,8 +984,16 @@ pub(crate) fn traverse_frustum_with<
                         alive
                     };
                 }
-                // sort key: the entry distance
-                insert_by_key(&mut c, k, tn[i], i);
+                // sort key: the entry distance; any-hit (at the root) the leaves, then the
+                // longest stretch inside
+                let key = if !LEAVES_FIRST {
+                    tn[i]
+                } else if child & LEAF_BIT != 0 {
+                    f32::NEG_INFINITY
+                } else {
+                    tn[i] - tf[i]
+                };
+                insert_by_key(&mut c, k, key, i);
                 k += 1;
             }
             if k == 0 {
