@@ -218,12 +218,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
             }
         } else {
             let node = &nodes[cur as usize];
-            let at_root = cur == start;
-            let mask = if at_root {
-                I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys)
-            } else {
-                I::node_hit::<OCT>(nr, node, *cull, &mut tn)
-            };
+            let mask = I::node_hit::<OCT>(nr, node, *cull, &mut tn);
             let mut leaves = mask & node.leaf_mask;
             let inner = mask & !node.leaf_mask;
             if leaves != 0 {
@@ -241,8 +236,11 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                     return;
                 }
             }
-            if inner != 0 && at_root {
-                // longest stretch inside first
+            if cur == start && inner & inner.wrapping_sub(1) != 0 {
+                // the root, two or more interior children: longest stretch inside first (the
+                // keys asked for only now, as a ray that its leaves stop or that has one way
+                // down needs none: the huge-triangle mesh's rays lost 21 % to them)
+                I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys);
                 let mut c = [0u32; WIDTH];
                 let mut k = 0;
                 let mut m = inner;
