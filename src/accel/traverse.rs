@@ -190,10 +190,10 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 
 /// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
 /// hit ends the query without descending: a large occluder high in the tree is found at
-/// once). The interior children of the first node (the root) are visited longest stretch of
-/// the ray inside first, the likeliest to hold a hit; below it, back to front along the
-/// node's axis (the children's slots are ordered along it), which costs no sort keys and no
-/// compare on the node-to-node chain. Zen 5, 1 thread, occluded1: thin +18 %, and on four
+/// once). The interior children of the first node (the root, or the node a packet's lane
+/// continues from alone) are visited longest stretch of the ray inside first, the likeliest
+/// to hold a hit; below it, back to front along the node's axis (the children's slots are
+/// ordered along it), which costs no sort keys and no compare on the node-to-node chain. Zen 5, 1 thread, occluded1: thin +18 %, and on four
 /// views of Sponza 6 % less time in all than either order alone (the root's choice decides
 /// between a wall and an arch; the cheap order alone lost 30 % on one view, the keys
 /// everywhere cost the mostly-missing rays of the thin and soup meshes 15–20 %). The stack
