@@ -1600,9 +1600,8 @@ mod tests {
         }
     }
 
-    /// The same tree, bit for bit, from the AVX2 passes and from the baseline passes (so
-    /// it does not depend on the CPU), with the parallel binning and partition in use.
-    #[cfg(target_arch = "x86_64")]
+    /// The depth, SAH cost and leaf count added up during the build equal those of a walk
+    /// over the finished nodes from the root, for a leaf-only tree and parallel ones.
     #[test]
     fn the_build_statistics_are_those_of_a_walk_from_the_root() {
         for n in [1, 3, 40, 3 * PAR_PARTITION] {
@@ -1661,6 +1660,9 @@ mod tests {
         }
     }
 
+    /// The same tree, bit for bit, from the AVX2 passes and from the baseline passes (so
+    /// it does not depend on the CPU), with the parallel binning and partition in use.
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_tree_does_not_depend_on_the_simd_passes() {
         use std::sync::atomic::Ordering::Relaxed;

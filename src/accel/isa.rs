@@ -654,8 +654,8 @@ impl Isa for Avx512 {
     }
 }
 
-/// `std::ops::$tr` for the 8-lane AVX wrapper `$ty` (of the `avx2` and `avx512` modules below)
-/// from the AVX intrinsic `$f`. Each wrapper's comment says why its `unsafe` is sound.
+/// `std::ops::$tr` for the AVX lane wrapper `$ty` (8 or 16 lanes, of the `avx2` and `avx512`
+/// modules below) from the intrinsic `$f`. Each wrapper's comment says why its `unsafe` is sound.
 #[cfg(target_arch = "x86_64")]
 macro_rules! lane_op {
     ($ty:ident, $tr:ident, $m:ident, $f:ident) => {

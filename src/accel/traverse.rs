@@ -108,6 +108,47 @@ pub(crate) fn prefetch_lines<T>(x: &T) {
     let _ = x;
 }
 
+/// The slots set in a child mask, lowest first or (`high_first`) highest first: a node's
+/// children in either direction along its axis (the build orders the slots along it).
+struct SlotOrder {
+    m: u32,
+    high_first: bool,
+}
+
+#[inline(always)]
+fn slot_order(mask: u32, high_first: bool) -> SlotOrder {
+    // highest first: the lowest set bit of the reversed mask, mapped back
+    let m = if high_first {
+        mask.reverse_bits()
+    } else {
+        mask
+    };
+    SlotOrder { m, high_first }
+}
+
+impl Iterator for SlotOrder {
+    type Item = usize;
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        if self.m == 0 {
+            return None;
+        }
+        let b = self.m.trailing_zeros();
+        self.m &= self.m - 1;
+        Some(if self.high_first { 31 - b } else { b } as usize)
+    }
+}
+
+/// The first slot of a non-empty mask in [`slot_order`].
+#[inline(always)]
+fn first_slot(mask: u32, high_first: bool) -> usize {
+    (if high_first {
+        31 - mask.leading_zeros()
+    } else {
+        mask.trailing_zeros()
+    }) as usize
+}
+
 /// Hints the cache to load interior node `r` (no-op for leaves).
 #[inline(always)]
 fn prefetch(nodes: &[Node], r: u32) {
@@ -193,12 +234,12 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 /// once). The interior children of the first node (the root, or the node a packet's lane
 /// continues from alone) are visited longest stretch of the ray inside first, the likeliest
 /// to hold a hit; below it, back to front along the node's axis (the children's slots are
-/// ordered along it), which costs no sort keys and no compare on the node-to-node chain. Zen 5, 1 thread, occluded1: thin +18 %, and on four
-/// views of Sponza 6 % less time in all than either order alone (the root's choice decides
-/// between a wall and an arch; the cheap order alone lost 30 % on one view, the keys
-/// everywhere cost the mostly-missing rays of the thin and soup meshes 15–20 %). The stack
-/// holds references only: an any-hit query never lowers the culling distance, so nothing is
-/// culled on pop.
+/// ordered along it), which costs no sort keys and no compare on the node-to-node chain.
+/// Zen 5, 1 thread, occluded1: thin +18 %, and on four views of Sponza 6–8 % less time in
+/// all than either order alone (the root's choice decides between a wall and an arch; the
+/// cheap order alone lost 30 % on one view, the keys everywhere cost the mostly-missing
+/// rays of the thin and soup meshes 12–20 %). The stack holds references only: an any-hit
+/// query never lowers the culling distance, so nothing is culled on pop.
 #[inline(always)]
 fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
@@ -257,26 +298,14 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 continue;
             }
             if inner != 0 {
-                // back to front: the highest slot first when the ray runs towards +axis
-                let mut m = inner;
-                if (OCT >> node.axis) & 1 == 0 {
-                    let far = 31 - inner.leading_zeros();
-                    m &= !(1 << far);
-                    while m != 0 {
-                        stack.push(node.child[m.trailing_zeros() as usize]);
-                        m &= m - 1;
-                    }
-                    cur = node.child[far as usize];
-                } else {
-                    let far = inner.trailing_zeros();
-                    m &= m - 1;
-                    while m != 0 {
-                        let i = 31 - m.leading_zeros();
-                        stack.push(node.child[i as usize]);
-                        m &= !(1 << i);
-                    }
-                    cur = node.child[far as usize];
+                // back to front (a ray towards +axis meets the high slots last); the rest
+                // pushed front to back, so that they pop back to front
+                let towards_plus = (OCT >> node.axis) & 1 == 0;
+                let far = first_slot(inner, towards_plus);
+                for i in slot_order(inner & !(1 << far), !towards_plus) {
+                    stack.push(node.child[i]);
                 }
+                cur = node.child[far];
                 continue;
             }
         }
@@ -343,22 +372,11 @@ fn traverse_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                     second = i;
                 }
             }
-            let mut m = mask & !(1 << near) & !(1 << second);
-            if (OCT >> node.axis) & 1 == 0 {
-                // towards +axis: the highest slot pushed first
-                while m != 0 {
-                    let i = (31 - m.leading_zeros()) as usize;
-                    m &= !(1 << i);
-                    prefetch(nodes, node.child[i]);
-                    stack.push((node.child[i], tn[i]));
-                }
-            } else {
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    prefetch(nodes, node.child[i]);
-                    stack.push((node.child[i], tn[i]));
-                }
+            // pushed back to front (towards +axis the highest slot first)
+            let towards_plus = (OCT >> node.axis) & 1 == 0;
+            for i in slot_order(mask & !(1 << near) & !(1 << second), towards_plus) {
+                prefetch(nodes, node.child[i]);
+                stack.push((node.child[i], tn[i]));
             }
             prefetch(nodes, node.child[second]);
             stack.push((node.child[second], tn[second]));
@@ -915,38 +933,21 @@ pub(crate) fn traverse_frustum_with<
                 // visited: the leaves in slot order, then the interior children back to front
                 // along the node's axis (slots are ordered along it, slot 0 lowest); pushed in
                 // the reverse of that order, the first one not pushed
+                let towards_plus = (u32::from(fr.oct) >> node.axis) & 1 == 0;
                 let first = if leaves != 0 {
-                    leaves.trailing_zeros()
-                } else if (u32::from(fr.oct) >> node.axis) & 1 == 0 {
-                    31 - inner.leading_zeros()
+                    first_slot(leaves, false)
                 } else {
-                    inner.trailing_zeros()
+                    first_slot(inner, towards_plus)
                 };
-                let mut m = inner & !(1 << first);
-                if (u32::from(fr.oct) >> node.axis) & 1 == 0 {
-                    // towards +axis: the lowest slot is the nearest, pushed first
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        prefetch(nodes, node.child[i]);
-                        stack.push(&mut sp, (node.child[i], tn[i], alive));
-                    }
-                } else {
-                    while m != 0 {
-                        let i = (31 - m.leading_zeros()) as usize;
-                        m &= !(1 << i);
-                        prefetch(nodes, node.child[i]);
-                        stack.push(&mut sp, (node.child[i], tn[i], alive));
-                    }
+                for i in slot_order(inner & !(1 << first), !towards_plus) {
+                    prefetch(nodes, node.child[i]);
+                    stack.push(&mut sp, (node.child[i], tn[i], alive));
                 }
-                let mut m = leaves & !(1 << first);
-                while m != 0 {
-                    let i = (31 - m.leading_zeros()) as usize;
-                    m &= !(1 << i);
+                for i in slot_order(leaves & !(1 << first), true) {
                     stack.push(&mut sp, (node.child[i], tn[i], lms[i]));
                 }
-                cur = node.child[first as usize];
-                cur_lanes = lms[first as usize];
+                cur = node.child[first];
+                cur_lanes = lms[first];
                 continue;
             }
             let (fm, (tn, tf)) = if LEAVES_FIRST {

@@ -312,8 +312,9 @@ fn set_lanes<V: Vec8>(a: &mut [f32; PACKET_LANES], new: V, bits: u32) {
 }
 
 /// Runs `slot(j, woop8 of slot j)` over the used slots of block `b` that some lane hits, in
-/// order, until it returns `true`: with [`Isa::PAIRED_WOOP8`] two slots per [`Isa::woop8_pair`] (one 16-lane test with
-/// AVX-512; a pair that no lane hits is skipped whole), else one [`Isa::woop8`] per slot.
+/// order, until it returns `true`: with [`Isa::PAIRED_WOOP8`] two slots per
+/// [`Isa::woop8_pair`] (one 16-lane test with AVX-512; a pair that no lane hits is skipped
+/// whole), else one [`Isa::woop8`] per slot.
 #[inline(always)]
 fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
     w8: &WoopRay8,
