@@ -322,5 +322,35 @@ fn visits_count_the_work_of_one_query() {
     assert!(closest.leaves >= 1 && any.leaves >= 1);
     assert!(any.leaves <= closest.leaves, "{any:?} vs {closest:?}");
     assert!(closest.nodes >= bvh.stats().max_depth as u64 - 1);
-    assert_eq!(closest.triangles, 4 * closest.leaves);
+    // 4 slots per block, one block or more per leaf
+    assert_eq!(closest.triangles % 4, 0);
+    assert!(closest.triangles >= 4 * closest.leaves, "{closest:?}");
+}
+
+#[test]
+fn a_bottom_node_of_leaves_is_merged_into_one_leaf() {
+    // 16 clusters of 8 small triangles on a 4 x 4 grid, far apart: the root takes 8 pairs
+    // of clusters, and each pair (16 triangles in leaves of at most 4) becomes one leaf of
+    // 4 blocks instead of a node of leaves
+    let mut tris = Vec::new();
+    for c in 0..16 {
+        let base = Vec3::new((c % 4) as f32 * 100.0, (c / 4) as f32 * 100.0, 0.0);
+        for k in 0..8 {
+            let o = base + Vec3::new(k as f32 * 0.5, 0.0, 0.0);
+            tris.push([
+                o,
+                o + Vec3::new(0.4, 0.0, 0.0),
+                o + Vec3::new(0.0, 0.4, 0.0),
+            ]);
+        }
+    }
+    let bvh = TriangleBvh::build(&tris);
+    let s = bvh.stats();
+    assert_eq!((s.nodes, s.leaves, s.leaf_blocks), (1, 8, 32), "{s:?}");
+    // every triangle is still found where it is
+    for (i, t) in tris.iter().enumerate() {
+        let p = (t[0] + t[1] + t[2]) / 3.0;
+        let hit = bvh.intersect(&Ray::new(p + Vec3::Z, Vec3::NEG_Z));
+        assert_eq!(hit.map(|h| h.prim), Some(i as u32), "triangle {i}");
+    }
 }

@@ -36,6 +36,7 @@ impl Bvh {
         }
         let params = Params {
             max_leaf: 1,
+            merge_leaves: 0,
             block: 1,
             trav_cost: 1.0,
             isect_cost: 1.0,
