@@ -328,29 +328,41 @@ fn visits_count_the_work_of_one_query() {
 }
 
 #[test]
-fn a_bottom_node_of_leaves_is_merged_into_one_leaf() {
-    // 16 clusters of 8 small triangles on a 4 x 4 grid, far apart: the root takes 8 pairs
-    // of clusters, and each pair (16 triangles in leaves of at most 4) becomes one leaf of
-    // 4 blocks instead of a node of leaves
-    let mut tris = Vec::new();
-    for c in 0..16 {
-        let base = Vec3::new((c % 4) as f32 * 100.0, (c / 4) as f32 * 100.0, 0.0);
-        for k in 0..8 {
-            let o = base + Vec3::new(k as f32 * 0.5, 0.0, 0.0);
-            tris.push([
-                o,
-                o + Vec3::new(0.4, 0.0, 0.0),
-                o + Vec3::new(0.0, 0.4, 0.0),
-            ]);
+fn a_bottom_node_of_overlapping_leaves_is_merged_into_one_leaf() {
+    // 8 sites far apart, each of 16 triangles: the root takes the 8 sites, and each site
+    // splits into 4 leaves of 4 triangles
+    let sites = |offset: &dyn Fn(usize) -> Vec3| {
+        let mut tris = Vec::new();
+        for c in 0..8 {
+            let base = Vec3::new((c % 4) as f32 * 100.0, (c / 4) as f32 * 100.0, 0.0);
+            for k in 0..16 {
+                let o = base + offset(k);
+                tris.push([
+                    o,
+                    o + Vec3::new(0.4, 0.0, 0.0),
+                    o + Vec3::new(0.0, 0.4, 0.0),
+                ]);
+            }
         }
-    }
-    let bvh = TriangleBvh::build(&tris);
+        tris
+    };
+    // stacked (one footprint, 0.01 apart): every ray into a site enters all 4 leaf boxes,
+    // so each site becomes one leaf of 4 blocks instead of a node
+    let stacked = sites(&|k| Vec3::new(0.0, 0.0, k as f32 * 0.01));
+    let bvh = TriangleBvh::build(&stacked);
     let s = bvh.stats();
     assert_eq!((s.nodes, s.leaves, s.leaf_blocks), (1, 8, 32), "{s:?}");
-    // every triangle is still found where it is
-    for (i, t) in tris.iter().enumerate() {
+    // the ray down the stack finds the top triangle, one up from the site's corner its own
+    for (i, t) in stacked.iter().enumerate() {
         let p = (t[0] + t[1] + t[2]) / 3.0;
-        let hit = bvh.intersect(&Ray::new(p + Vec3::Z, Vec3::NEG_Z));
-        assert_eq!(hit.map(|h| h.prim), Some(i as u32), "triangle {i}");
+        let down = bvh.intersect(&Ray::new(p + Vec3::Z, Vec3::NEG_Z));
+        assert_eq!(down.map(|h| h.prim), Some((i | 15) as u32), "triangle {i}");
+        let up = bvh.intersect(&Ray::new(p - Vec3::Z, Vec3::Z));
+        assert_eq!(up.map(|h| h.prim), Some((i & !15) as u32), "triangle {i}");
     }
+    // side by side (0.5 apart along x): a ray enters one leaf box of the four, so the
+    // sites stay nodes of 4 leaves
+    let row = sites(&|k| Vec3::new(k as f32 * 0.5, 0.0, 0.0));
+    let s = TriangleBvh::build(&row).stats();
+    assert_eq!((s.nodes, s.leaves, s.leaf_blocks), (9, 32, 32), "{s:?}");
 }

@@ -119,11 +119,12 @@ pub(crate) fn prim_refs(
 pub(crate) struct Params {
     pub max_leaf: usize,
     /// A node (below the root) whose children are all leaves, with at most this many
-    /// primitives in all, is made one leaf (0: never). The binary SAH splits such nodes,
-    /// pricing a traversal step like one block test, but at the bottom of a wide tree no
-    /// parent slot takes the split, and the node costs a visit, 256 bytes and a dependent
-    /// load: merged, the dragon's rays ran 10-20 % faster in every mode, in 24 % less memory.
+    /// primitives in all, is made one leaf (0: never) where the SAH, pricing its visit at
+    /// `merge_cost` block tests, says the leaf costs no more. The binary SAH splits every
+    /// node of more than `max_leaf` primitives, but at the bottom of a wide tree no parent
+    /// slot takes those splits, and such a node costs a visit, 256 bytes and a dependent load.
     pub merge_leaves: usize,
+    pub merge_cost: f64,
     /// Leaf cost granularity; a power of two.
     pub block: usize,
     pub trav_cost: f32,
@@ -1117,14 +1118,21 @@ fn build_seq(
         (l, r)
     });
     // A node whose children are all leaves, with few primitives in all, becomes one leaf of
-    // their blocks (not at the root, which is always a node): one node visit less on every
-    // path through it, for a few more triangle tests (see `Params::merge_leaves`)
+    // their blocks where that costs no more (not at the root, which is always a node): one
+    // node visit less on every path through it (see `Params::merge_leaves`)
     let ch = &scratch.cands[base..];
-    if depth > 1 && c.n <= p.merge_leaves && ch.iter().all(Cand::is_leaf) {
+    let blocks = |n: usize| n.div_ceil(p.block) as f64;
+    if depth > 1 && c.n <= p.merge_leaves && ch.iter().all(Cand::is_leaf) && {
+        let a = area(c.inf.lo, c.inf.hi).max(f64::MIN_POSITIVE);
+        let node: f64 = ch
+            .iter()
+            .map(|k| area(k.inf.lo, k.inf.hi) / a * blocks(k.n))
+            .sum();
+        blocks(c.n) <= p.merge_cost + node
+    } {
         scratch.cands.truncate(base);
         // the parent counted it as a node: its SAH term becomes a leaf's
-        let blocks = c.n.div_ceil(p.block) as f64;
-        piece.stats.sah += (blocks - 1.0) * area(c.inf.lo, c.inf.hi) / cx.root_area;
+        piece.stats.sah += (blocks(c.n) - 1.0) * area(c.inf.lo, c.inf.hi) / cx.root_area;
         piece.stats.leaves += 1;
         piece.leaves.push(((offset + c.start) as u32, c.n as u32));
         return LEAF_BIT | (piece.leaves.len() - 1) as u32;
@@ -1628,6 +1636,7 @@ mod tests {
             let params = Params {
                 max_leaf: 16,
                 merge_leaves: 0,
+                merge_cost: 0.0,
                 block: 4,
                 trav_cost: 1.0,
                 isect_cost: 1.0,
@@ -1690,6 +1699,7 @@ mod tests {
         let params = Params {
             max_leaf: 4,
             merge_leaves: 0,
+            merge_cost: 0.0,
             block: 4,
             trav_cost: 1.0,
             isect_cost: 1.0,
@@ -1716,6 +1726,7 @@ mod tests {
         let params = Params {
             max_leaf: 4,
             merge_leaves: 0,
+            merge_cost: 0.0,
             block: 4,
             trav_cost: 1.0,
             isect_cost: 1.0,

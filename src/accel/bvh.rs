@@ -37,6 +37,7 @@ impl Bvh {
         let params = Params {
             max_leaf: 1,
             merge_leaves: 0,
+            merge_cost: 0.0,
             block: 1,
             trav_cost: 1.0,
             isect_cost: 1.0,

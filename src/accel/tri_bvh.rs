@@ -214,7 +214,7 @@ fn get_or_make<T>(o: &mut Option<T>, make: impl FnOnce() -> T) -> &mut T {
 /// Most 4-triangle blocks in one leaf. The SAH makes leaves of one block (leaves of 2 and 4
 /// were measured: less memory, but slower packets, see `docs/benchmarks.md`); only a bottom
 /// node of leaves merged into one ([`Params::merge_leaves`]) has more.
-const MAX_LEAF_BLOCKS: usize = 6;
+const MAX_LEAF_BLOCKS: usize = 8;
 /// Leaf reference: `LEAF_BIT | (blocks - 1) << BLOCK_COUNT_SHIFT | first block`.
 const BLOCK_COUNT_SHIFT: u32 = 27;
 
@@ -518,6 +518,8 @@ impl TriangleBvh {
         let params = Params {
             max_leaf: 4,
             merge_leaves: 4 * MAX_LEAF_BLOCKS,
+            // 1 merged too little (dragon); 4 and more cost the random soup's packets 5-25 %
+            merge_cost: 2.0,
             block: 4,
             trav_cost: 1.0,
             isect_cost: 1.0,
