@@ -17,7 +17,8 @@ use super::triangle::{TriBlock, WoopRay, WoopRay4, WoopRay8, is_valid_triangle, 
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
 
 /// Bottom-level structure over one triangle mesh: an 8-wide BVH (256-byte nodes) whose
-/// leaves are blocks of up to 4 triangles copied in SoA, in tree order.
+/// leaves are runs of blocks of up to 4 triangles copied in SoA, in tree order (one block,
+/// or up to `MAX_LEAF_BLOCKS` where a bottom node of leaves was merged).
 ///
 /// Memory: `nodes * 256 + leaf_blocks * 160` bytes (see [`BvhStats::bytes`]); the
 /// triangle slice given to [`TriangleBvh::build`] is not kept.
@@ -222,13 +223,7 @@ const BLOCK_COUNT_SHIFT: u32 = 27;
 #[inline(always)]
 fn leaf_blocks(r: u32) -> (usize, usize) {
     let first = (r & ((1 << BLOCK_COUNT_SHIFT) - 1)) as usize;
-    // one block per leaf: a constant, so the leaf loops of the queries vanish
-    let n = if MAX_LEAF_BLOCKS == 1 {
-        1
-    } else {
-        ((r & !LEAF_BIT) >> BLOCK_COUNT_SHIFT) as usize + 1
-    };
-    (first, n)
+    (first, ((r & !LEAF_BIT) >> BLOCK_COUNT_SHIFT) as usize + 1)
 }
 
 /// Keeps the smaller `(t, prim)` (smaller index on equal `t`) if `filter` accepts it
@@ -634,10 +629,6 @@ impl TriangleBvh {
     #[inline(always)]
     fn leaf(&self, r: u32) -> &[TriBlock] {
         let (first, n) = leaf_blocks(r);
-        if MAX_LEAF_BLOCKS == 1 {
-            // (a slice of at most one element: no loop in the callers)
-            return self.blocks.get(first).map_or(&[], std::slice::from_ref);
-        }
         self.blocks.get(first..first + n).unwrap_or(&[])
     }
 
