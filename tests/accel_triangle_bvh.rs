@@ -352,7 +352,8 @@ fn a_bottom_node_of_overlapping_leaves_is_merged_into_one_leaf() {
     let bvh = TriangleBvh::build(&stacked);
     let s = bvh.stats();
     assert_eq!((s.nodes, s.leaves, s.leaf_blocks), (1, 8, 32), "{s:?}");
-    // the ray down the stack finds the top triangle, one up from the site's corner its own
+    // a ray down through a triangle's centre hits its site's top triangle, a ray up through
+    // it the bottom one
     for (i, t) in stacked.iter().enumerate() {
         let p = (t[0] + t[1] + t[2]) / 3.0;
         let down = bvh.intersect(&Ray::new(p + Vec3::Z, Vec3::NEG_Z));

@@ -124,6 +124,7 @@ pub(crate) struct Params {
     /// node of more than `max_leaf` primitives, but at the bottom of a wide tree no parent
     /// slot takes those splits, and such a node costs a visit, 256 bytes and a dependent load.
     pub merge_leaves: usize,
+    /// A node's visit in block tests, for `merge_leaves`.
     pub merge_cost: f64,
     /// Leaf cost granularity; a power of two.
     pub block: usize,

@@ -304,7 +304,8 @@ pub struct BvhStats {
     pub nodes: usize,
     /// Leaves.
     pub leaves: usize,
-    /// Leaf blocks of 4 triangle slots (TriangleBvh; equals `leaves` there).
+    /// Leaf blocks of 4 triangle slots (TriangleBvh: one per leaf, more in a leaf made
+    /// from a bottom node of leaves).
     pub leaf_blocks: usize,
     /// Mean used slots per leaf block (TriangleBvh).
     pub leaf_fill: f64,
