@@ -132,6 +132,21 @@ pub(crate) struct Params {
     pub isect_cost: f32,
 }
 
+impl Params {
+    /// Leaves of at most `max_leaf` primitives costed in blocks of `block`, a traversal step
+    /// and a block test priced alike, no bottom nodes merged.
+    pub const fn sah(max_leaf: usize, block: usize) -> Params {
+        Params {
+            max_leaf,
+            merge_leaves: 0,
+            merge_cost: 0.0,
+            block,
+            trav_cost: 1.0,
+            isect_cost: 1.0,
+        }
+    }
+}
+
 /// Half the surface area, in f64: boxes the scene validator accepts (coordinates up
 /// to `f32::MAX`) have extents and areas beyond the f32 range, and an infinite cost
 /// would make every split look alike. (An empty box has area 0.)
@@ -1634,14 +1649,7 @@ mod tests {
     fn the_build_statistics_are_those_of_a_walk_from_the_root() {
         for n in [1, 3, 40, 3 * PAR_PARTITION] {
             let (mut prims, mut ids) = random_prims(n);
-            let params = Params {
-                max_leaf: 16,
-                merge_leaves: 0,
-                merge_cost: 0.0,
-                block: 4,
-                trav_cost: 1.0,
-                isect_cost: 1.0,
-            };
+            let params = Params::sah(16, 4);
             let (nodes, root, stats) = build_wide(&mut prims, &mut ids, &params, |_, leaf| {
                 LEAF_BIT | leaf.len() as u32
             });
@@ -1697,14 +1705,7 @@ mod tests {
     fn the_tree_does_not_depend_on_the_simd_passes() {
         use std::sync::atomic::Ordering::Relaxed;
         let (prims, ids) = prims_with_signed_zeros(3 * PAR_PARTITION);
-        let params = Params {
-            max_leaf: 4,
-            merge_leaves: 0,
-            merge_cost: 0.0,
-            block: 4,
-            trav_cost: 1.0,
-            isect_cost: 1.0,
-        };
+        let params = Params::sah(4, 4);
         let build = || {
             let (mut p, mut i) = (prims.clone(), ids.clone());
             let mut leaves = Vec::new();
@@ -1724,14 +1725,7 @@ mod tests {
 
     #[test]
     fn a_reused_scratch_gives_the_tree_of_a_fresh_one() {
-        let params = Params {
-            max_leaf: 4,
-            merge_leaves: 0,
-            merge_cost: 0.0,
-            block: 4,
-            trav_cost: 1.0,
-            isect_cost: 1.0,
-        };
+        let params = Params::sah(4, 4);
         let build = |prims: &[PrimRef], ids: &[u32]| {
             let (mut p, mut i) = (prims.to_vec(), ids.to_vec());
             let mut leaves = Vec::new();

@@ -34,14 +34,7 @@ impl Bvh {
                 ids.push(i as u32);
             }
         }
-        let params = Params {
-            max_leaf: 1,
-            merge_leaves: 0,
-            merge_cost: 0.0,
-            block: 1,
-            trav_cost: 1.0,
-            isect_cost: 1.0,
-        };
+        let params = Params::sah(1, 1);
         let (nodes, root, tree) = build_wide(&mut prims, &mut ids, &params, |_, leaf_ids| {
             LEAF_BIT | leaf_ids[0]
         });

@@ -511,13 +511,10 @@ impl TriangleBvh {
             })
         });
         let params = Params {
-            max_leaf: 4,
             merge_leaves: 4 * MAX_LEAF_BLOCKS,
             // 1 merged too little (dragon); 4 and more cost the random soup's packets 5-25 %
             merge_cost: 2.0,
-            block: 4,
-            trav_cost: 1.0,
-            isect_cost: 1.0,
+            ..Params::sah(4, 4)
         };
         // build, recording each block's primitive range; the blocks (random reads of the
         // input triangles) are then filled in parallel
