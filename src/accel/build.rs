@@ -1036,6 +1036,23 @@ fn wide_node(ch: &[Cand]) -> Node {
     node
 }
 
+/// The blocks of one leaf over `c`, whose children in a wide node would be `ch`, if it should
+/// be that leaf (see [`Params::merge_leaves`]): all of `ch` are leaves, `c` has at most
+/// `merge_leaves` primitives, and the leaf's blocks cost no more than the node's visit
+/// (`merge_cost`) plus its children's blocks, each weighted by its area over the node's.
+fn merged_blocks(c: &Cand, ch: &[Cand], p: &Params) -> Option<f64> {
+    if c.n > p.merge_leaves || !ch.iter().all(Cand::is_leaf) {
+        return None;
+    }
+    let blocks = |n: usize| n.div_ceil(p.block) as f64;
+    let a = area(c.inf.lo, c.inf.hi).max(f64::MIN_POSITIVE);
+    let node: f64 = ch
+        .iter()
+        .map(|k| area(k.inf.lo, k.inf.hi) / a * blocks(k.n))
+        .sum();
+    (blocks(c.n) <= p.merge_cost + node).then_some(blocks(c.n))
+}
+
 /// Sets child `k` of `node` to the reference `r`.
 fn set_child(node: &mut Node, k: usize, r: u32) {
     node.child[k] = r;
@@ -1135,20 +1152,13 @@ fn build_seq(
     });
     // A node whose children are all leaves, with few primitives in all, becomes one leaf of
     // their blocks where that costs no more (not at the root, which is always a node): one
-    // node visit less on every path through it (see `Params::merge_leaves`)
-    let ch = &scratch.cands[base..];
-    let blocks = |n: usize| n.div_ceil(p.block) as f64;
-    if depth > 1 && c.n <= p.merge_leaves && ch.iter().all(Cand::is_leaf) && {
-        let a = area(c.inf.lo, c.inf.hi).max(f64::MIN_POSITIVE);
-        let node: f64 = ch
-            .iter()
-            .map(|k| area(k.inf.lo, k.inf.hi) / a * blocks(k.n))
-            .sum();
-        blocks(c.n) <= p.merge_cost + node
-    } {
+    // node visit less on every path through it
+    if depth > 1
+        && let Some(blocks) = merged_blocks(&c, &scratch.cands[base..], p)
+    {
         scratch.cands.truncate(base);
         // the parent counted it as a node: its SAH term becomes a leaf's
-        piece.stats.sah += (blocks(c.n) - 1.0) * area(c.inf.lo, c.inf.hi) / cx.root_area;
+        piece.stats.sah += (blocks - 1.0) * area(c.inf.lo, c.inf.hi) / cx.root_area;
         piece.stats.leaves += 1;
         piece.leaves.push(((offset + c.start) as u32, c.n as u32));
         return LEAF_BIT | (piece.leaves.len() - 1) as u32;

@@ -348,8 +348,8 @@ pub(crate) trait Isa {
     /// caller's, kept across its loop, so that the 32-byte store lands in aligned memory).
     fn node_hit<const OCT: u32>(nr: &NodeRay, n: &Node, cull: f32, tn: &mut ChildLanes<f32>)
     -> u32;
-    /// [`Isa::node_hit`] for any-hit queries, which visit the children longest stretch of
-    /// the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
+    /// [`Isa::node_hit`] for the first node of an any-hit query (the root), whose interior
+    /// children it visits longest stretch of the ray inside first: the hit mask and per child `child_key(tn - tf, slot)` (entry
     /// minus exit distance, the exit clamped to `cull`), computed in vector lanes, written to
     /// `keys` (as `tn` of [`Isa::node_hit`]).
     fn node_hit_keys<const OCT: u32>(

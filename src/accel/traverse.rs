@@ -170,8 +170,8 @@ pub(crate) const SWITCH_LANES: u32 = 1;
 /// hits after it. 1 thread, alternated, occluded8: dragon +3–5 %, bunny +3–5 %, terrain
 /// +2–3 %, soup, huge, instances +2–3 %, Sponza +1–2 %; prefetching every leaf child's block
 /// early lost 1–2 % on Sponza, whose nodes have many leaf children the frustum misses. Since
-/// bottom nodes of leaves are merged (leaves of several blocks), 1 beats 2 (2 threads, 1080p,
-/// alternated: dragon +3 %, terrain, teapot +2 %, bunny, soup +1 %, huge −2 %).
+/// bottom nodes of leaves are merged (leaves of several blocks), 1 measured level with 2 or up
+/// to 3 % faster (2 threads, 1080p, two alternated checks: huge −1 to −2 %).
 const EARLY_LEAVES: u32 = 1;
 
 /// `per_octant!(octant, loop_fn::<I, L>(args))` or `per_octant!(octant, I::kernel_fn(args))`:

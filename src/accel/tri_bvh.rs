@@ -512,7 +512,7 @@ impl TriangleBvh {
         });
         let params = Params {
             merge_leaves: 4 * MAX_LEAF_BLOCKS,
-            // 1 merged too little (dragon); 4 and more cost the random soup's packets 5-25 %
+            // 1 merged too little (dragon); 4 and more cost the random soup's packets 4-25 %
             merge_cost: 2.0,
             ..Params::sah(4, 4)
         };
