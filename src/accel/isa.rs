@@ -62,6 +62,11 @@ impl Kernel {
             Kernel::Avx2 => {
                 std::arch::is_x86_feature_detected!("avx2")
                     && std::arch::is_x86_feature_detected!("fma")
+                    // the scalar bit loops (child masks, lane counts): every AVX2 CPU has these
+                    && std::arch::is_x86_feature_detected!("popcnt")
+                    && std::arch::is_x86_feature_detected!("bmi1")
+                    && std::arch::is_x86_feature_detected!("bmi2")
+                    && std::arch::is_x86_feature_detected!("lzcnt")
             }
             #[cfg(target_arch = "x86_64")]
             Kernel::Avx512 => {
@@ -126,7 +131,7 @@ pub(crate) use kernel_accessors;
 /// # Safety
 /// The CPU must support [`Kernel::Avx2`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1,bmi2,lzcnt")]
 pub(crate) unsafe fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
@@ -136,7 +141,7 @@ pub(crate) unsafe fn run_avx2<R>(f: impl FnOnce() -> R) -> R {
 /// # Safety
 /// The CPU must support [`Kernel::Avx512`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt,bmi1,bmi2,lzcnt")]
 pub(crate) unsafe fn run_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()
 }
@@ -152,7 +157,7 @@ fn outlined_plain<R>(f: impl FnOnce() -> R) -> R {
 /// # Safety
 /// The CPU must support [`Kernel::Avx2`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[target_feature(enable = "avx2,fma,popcnt,bmi1,bmi2,lzcnt")]
 #[inline(never)]
 unsafe fn outlined_avx2<R>(f: impl FnOnce() -> R) -> R {
     f()
@@ -163,7 +168,7 @@ unsafe fn outlined_avx2<R>(f: impl FnOnce() -> R) -> R {
 /// # Safety
 /// The CPU must support [`Kernel::Avx512`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512vl,avx512dq,avx512bw,avx2,fma,popcnt,bmi1,bmi2,lzcnt")]
 #[inline(never)]
 unsafe fn outlined_avx512<R>(f: impl FnOnce() -> R) -> R {
     f()

@@ -117,13 +117,10 @@ struct SlotOrder {
 
 #[inline(always)]
 fn slot_order(mask: u32, high_first: bool) -> SlotOrder {
-    // highest first: the lowest set bit of the reversed mask, mapped back
-    let m = if high_first {
-        mask.reverse_bits()
-    } else {
-        mask
-    };
-    SlotOrder { m, high_first }
+    SlotOrder {
+        m: mask,
+        high_first,
+    }
 }
 
 impl Iterator for SlotOrder {
@@ -133,9 +130,11 @@ impl Iterator for SlotOrder {
         if self.m == 0 {
             return None;
         }
-        let b = self.m.trailing_zeros();
-        self.m &= self.m - 1;
-        Some(if self.high_first { 31 - b } else { b } as usize)
+        // highest first by the leading zeros (one instruction with LZCNT; a reversed mask
+        // took a 15-instruction bit reversal per node)
+        let b = first_slot(self.m, self.high_first);
+        self.m &= !(1 << b);
+        Some(b)
     }
 }
 
@@ -869,6 +868,12 @@ pub(crate) fn traverse_frustum_with<
         loop {
             if cur & LEAF_BIT != 0 {
                 leaf(cur, cur_lanes & alive, cull);
+                if !LEAVES_FIRST {
+                    // closest hit: a lane's culling distance only shrinks to its hit's, no
+                    // lane finishes early (the frustum stands for all of them to the end)
+                    (cull8, cmax) = masked(cull, lanes);
+                    break;
+                }
                 alive &= !finished_lanes::<I>(cull);
                 if alive == 0 {
                     return;
