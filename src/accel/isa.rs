@@ -816,9 +816,8 @@ mod avx2 {
             for a in 0..3 {
                 let xn = _mm256_sub_ps(plane(n, near_plane(OCT, a)), _mm256_set1_ps(fr.o_near[a]));
                 let xf = _mm256_sub_ps(plane(n, far_plane(OCT, a)), _mm256_set1_ps(fr.o_far[a]));
-                let (imin, imax) = (_mm256_set1_ps(fr.imin[a]), _mm256_set1_ps(fr.imax[a]));
-                let lo = _mm256_min_ps(_mm256_mul_ps(xn, imin), _mm256_mul_ps(xn, imax));
-                let hi = _mm256_max_ps(_mm256_mul_ps(xf, imin), _mm256_mul_ps(xf, imax));
+                let lo = _mm256_mul_ps(xn, _mm256_set1_ps(fr.i_near[a]));
+                let hi = _mm256_mul_ps(xf, _mm256_set1_ps(fr.i_far[a]));
                 tnear = _mm256_max_ps(lo, tnear);
                 tfar = _mm256_min_ps(hi, tfar);
             }

@@ -270,6 +270,13 @@ pub(crate) const fn far_plane(oct: u32, a: usize) -> usize {
 /// and of reciprocal directions), after the coherent traversal of Embree
 /// (Benthin et al. 2012) / Reshetov et al. 2005. Rejects a child box only when every
 /// ray's own (rounded) slab test would reject it, since IEEE rounding is monotonic.
+///
+/// One product per plane: a near plane ahead of the origins (`plane - o_near >= 0`) has its
+/// lowest distance at the reciprocal of least magnitude (`i_near`), a far plane ahead its
+/// highest at the one of largest magnitude (`i_far`). A plane behind them gives a negative
+/// distance either way, below `tmin >= 0` (the traversal makes no frustum otherwise): the
+/// near one cannot raise the entry distance, and a far one rejects the box, as the
+/// interval's other end would. So masks and entry distances equal the two-product bounds.
 #[derive(Clone, Copy)]
 pub(crate) struct Frustum {
     /// The rays' octant (bit `a` set for a negative `dir[a]`): the traversal runs the copy
@@ -279,8 +286,11 @@ pub(crate) struct Frustum {
     // broadcast twice per packet and stored twice as large)
     pub o_near: [f32; 3],
     pub o_far: [f32; 3],
-    pub imin: [f32; 3],
-    pub imax: [f32; 3],
+    /// Per axis, the lanes' reciprocal direction of least magnitude.
+    pub i_near: [f32; 3],
+    /// Per axis, the lanes' reciprocal direction of largest magnitude.
+    pub i_far: [f32; 3],
+    /// At least 0.
     pub tmin: f32,
 }
 
@@ -312,9 +322,8 @@ impl Frustum {
             for a in 0..3 {
                 let xn = p[near_plane(OCT, a)][h] - f32x4::splat(self.o_near[a]);
                 let xf = p[far_plane(OCT, a)][h] - f32x4::splat(self.o_far[a]);
-                let (imin, imax) = (f32x4::splat(self.imin[a]), f32x4::splat(self.imax[a]));
-                let lo = (xn * imin).fast_min(xn * imax);
-                let hi = (xf * imin).fast_max(xf * imax);
+                let lo = xn * f32x4::splat(self.i_near[a]);
+                let hi = xf * f32x4::splat(self.i_far[a]);
                 tnear = lo.fast_max(tnear);
                 tfar = hi.fast_min(tfar);
             }

@@ -600,12 +600,13 @@ fn frustum_of<I: Isa>(
     } else {
         fill_lanes(tm, lanes, f).hmin()
     };
-    let ok = lanes.count_ones() > SWITCH_LANES && all(good) && !tmin.is_nan();
+    // (a negative `t_min` would break the one-product bounds of `Frustum`; false for NaN)
+    let ok = lanes.count_ones() > SWITCH_LANES && all(good) && tmin >= 0.0;
     if ok {
         let mut o_near = [0.0; 3];
         let mut o_far = [0.0; 3];
-        let mut imin = [0.0; 3];
-        let mut imax = [0.0; 3];
+        let mut i_near = [0.0; 3];
+        let mut i_far = [0.0; 3];
         for a in 0..3 {
             let (omin, omax) = if same_origin {
                 let v = rays.origin[a][f];
@@ -626,15 +627,17 @@ fn frustum_of<I: Isa>(
             } else {
                 fill_lanes(inv[a], lanes, f)
             };
-            imin[a] = i.hmin();
-            imax[a] = i.hmax();
+            // a negative reciprocal's least magnitude is its maximum
+            let (imin, imax) = (i.hmin(), i.hmax());
+            i_near[a] = if neg { imax } else { imin };
+            i_far[a] = if neg { imin } else { imax };
         }
         Some(Frustum {
             oct,
             o_near,
             o_far,
-            imin,
-            imax,
+            i_near,
+            i_far,
             tmin,
         })
     } else {
