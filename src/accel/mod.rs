@@ -170,7 +170,9 @@ pub struct Ray {
     pub origin: Vec3,
     /// Direction (need not be unit length; `t` is in units of `dir`).
     pub dir: Vec3,
-    /// Lower end of the search interval (exclusive).
+    /// Lower end of the search interval (exclusive); at least 0. The box tests widen far
+    /// distances by a relative margin (Ize 2013), which covers distances at or beyond the
+    /// origin only: hits behind it (a negative `t_min`) may be missed.
     pub t_min: f32,
     /// Upper end of the search interval (exclusive).
     pub t_max: f32,
@@ -210,7 +212,7 @@ pub struct RayPacket {
     pub origin: [[f32; PACKET_LANES]; 3],
     /// Directions, `[axis][lane]`.
     pub dir: [[f32; PACKET_LANES]; 3],
-    /// Per-lane lower ends of the search interval (exclusive).
+    /// Per-lane lower ends of the search interval (exclusive); at least 0, as [`Ray::t_min`].
     pub t_min: [f32; PACKET_LANES],
     /// Per-lane upper ends of the search interval (exclusive).
     pub t_max: [f32; PACKET_LANES],

@@ -600,7 +600,8 @@ fn frustum_of<I: Isa>(
     } else {
         fill_lanes(tm, lanes, f).hmin()
     };
-    // (a negative `t_min` would break the one-product bounds of `Frustum`; false for NaN)
+    // (`t_min >= 0`, as `Ray` asks, is what the one-product bounds of `Frustum` need: a
+    // packet that breaks it is traced per lane; false for NaN)
     let ok = lanes.count_ones() > SWITCH_LANES && all(good) && tmin >= 0.0;
     if ok {
         let mut o_near = [0.0; 3];
