@@ -7,7 +7,9 @@
 //! AVX-512 (32 vector registers, compares into mask registers). The [`dispatch!`] macro runs a
 //! public query's generic body inside a `#[target_feature]` function of the structure's
 //! [`Kernel`] (the CPU's best, detected once per process), so the whole loop is compiled for
-//! that instruction set.
+//! that instruction set, its scalar part included: the AVX2 and AVX-512 functions also enable
+//! POPCNT, BMI1/2 and LZCNT (every AVX2 CPU has them), without which a lane count compiled to
+//! a 17-instruction software popcount and a highest-first slot loop to a bit reversal.
 //!
 //! Bit-identity: every kernel performs the same IEEE f32 operations in the same order and
 //! uses no fused multiply-add (FMA is enabled for the code generator only; Rust never
@@ -29,9 +31,11 @@ use super::triangle::{WoopRay8, woop8};
 pub enum Kernel {
     /// Portable baseline: SSE2 (4 lanes, 8-wide work in two halves).
     Sse2,
-    /// AVX2 (+FMA enabled for code generation, fused operations not used): 8 lanes.
+    /// AVX2 (+FMA enabled for code generation, fused operations not used; POPCNT, BMI1/2,
+    /// LZCNT for the scalar bit loops): 8 lanes.
     Avx2,
-    /// AVX-512 F/VL/DQ/BW (+AVX2, FMA): the AVX2 operations in loops compiled for AVX-512.
+    /// AVX-512 F/VL/DQ/BW (+AVX2, FMA and the scalar bit instructions of `Avx2`): the AVX2
+    /// operations in loops compiled for AVX-512.
     Avx512,
 }
 
