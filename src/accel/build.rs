@@ -133,6 +133,13 @@ pub(crate) struct Params {
 }
 
 impl Params {
+    /// The leaf cost factor of `n` primitives: its blocks of `block` (a power of two, so a
+    /// shift and no integer division).
+    #[inline(always)]
+    pub fn blocks(&self, n: usize) -> f64 {
+        ((n + self.block - 1) >> self.block.trailing_zeros()) as f64
+    }
+
     /// Leaves of at most `max_leaf` primitives costed in blocks of `block`, a traversal step
     /// and a block test priced alike, no bottom nodes merged.
     pub const fn sah(max_leaf: usize, block: usize) -> Params {
@@ -531,14 +538,13 @@ fn sweep_costs_sse2(
 #[inline(never)]
 fn sweep_split(prims: &mut [PrimRef], ids: &mut [u32], inf: &Info, p: &Params) -> Split {
     let n = prims.len();
-    let shift = p.block.trailing_zeros();
     // A leaf that costs no more than a traversal step is cheaper than any split (a split
     // costs the step plus its non-negative intersection costs): no sweep needed
-    let leaf = ((n + p.block - 1) >> shift) as f64 * p.isect_cost as f64;
+    let leaf = p.blocks(n) * p.isect_cost as f64;
     if n <= p.max_leaf && leaf <= p.trav_cost as f64 {
         return Split::Leaf;
     }
-    let blocks_of: BlocksOf = std::array::from_fn(|k| ((k + p.block - 1) >> shift) as f64);
+    let blocks_of: BlocksOf = std::array::from_fn(|k| p.blocks(k));
     let blocks = |k: usize| blocks_of[k];
     let mut orders = [[0u8; SMALL_SWEEP]; 3];
     // Order the primitives by centroid along each axis (stable)
@@ -870,9 +876,7 @@ fn split(
     if n <= 1 {
         return Split::Leaf;
     }
-    // blocks of `p.block` (a power of two) primitives, without an integer division
-    let shift = p.block.trailing_zeros();
-    let blocks = |k: usize| ((k + p.block - 1) >> shift) as f64;
+    let blocks = |k: usize| p.blocks(k);
     if depth >= MAX_SAH_DEPTH {
         return median_split(prims, p);
     }
@@ -1044,13 +1048,13 @@ fn merged_blocks(c: &Cand, ch: &[Cand], p: &Params) -> Option<f64> {
     if c.n > p.merge_leaves || !ch.iter().all(Cand::is_leaf) {
         return None;
     }
-    let blocks = |n: usize| n.div_ceil(p.block) as f64;
     let a = area(c.inf.lo, c.inf.hi).max(f64::MIN_POSITIVE);
     let node: f64 = ch
         .iter()
-        .map(|k| area(k.inf.lo, k.inf.hi) / a * blocks(k.n))
+        .map(|k| area(k.inf.lo, k.inf.hi) / a * p.blocks(k.n))
         .sum();
-    (blocks(c.n) <= p.merge_cost + node).then_some(blocks(c.n))
+    let blocks = p.blocks(c.n);
+    (blocks <= p.merge_cost + node).then_some(blocks)
 }
 
 /// Sets child `k` of `node` to the reference `r`.
@@ -1087,12 +1091,10 @@ impl TreeStats {
     /// each child's area over the root's `root_area`, times its leaf cost (blocks of
     /// `p.block` primitives) for a leaf.
     fn add_children(&mut self, ch: &[Cand], depth: usize, root_area: f64, p: &Params) {
-        let shift = p.block.trailing_zeros();
         for c in ch {
             let ca = area(c.inf.lo, c.inf.hi);
             if c.is_leaf() {
-                let cost = ((c.n + p.block - 1) >> shift) as f64;
-                self.sah += cost * ca / root_area;
+                self.sah += p.blocks(c.n) * ca / root_area;
                 self.leaves += 1;
             } else {
                 self.sah += ca / root_area;

@@ -872,18 +872,16 @@ pub(crate) fn traverse_frustum_with<
         loop {
             if cur & LEAF_BIT != 0 {
                 leaf(cur, cur_lanes & alive, cull);
-                if !LEAVES_FIRST {
-                    // closest hit: a lane's culling distance only shrinks to its hit's, no
-                    // lane finishes early (the frustum stands for all of them to the end)
-                    (cull8, cmax) = masked(cull, lanes);
-                    break;
-                }
-                alive &= !finished_lanes::<I>(cull);
-                if alive == 0 {
-                    return;
+                // closest hit: a lane's culling distance only shrinks to its hit's, no lane
+                // finishes early (the frustum stands for all of them to the end)
+                if LEAVES_FIRST {
+                    alive &= !finished_lanes::<I>(cull);
+                    if alive == 0 {
+                        return;
+                    }
                 }
                 (cull8, cmax) = masked(cull, lanes);
-                if alive.count_ones() <= SWITCH_LANES {
+                if LEAVES_FIRST && alive.count_ones() <= SWITCH_LANES {
                     // finish the remaining lanes one by one from the pending entries, each
                     // lane only where the entry is not behind its own culling distance (the
                     // frustum's entry distance bounds every lane's from below)
