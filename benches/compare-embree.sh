@@ -86,7 +86,21 @@ for name in names:
     tf, te = float(f["single"]["tsum"]), float(e["single"]["tsum"])
     row += [f'{f["single"]["hits"]} / {e["single"]["hits"]}', f"{abs(tf - te) / te:.1e}"]
     print("| " + " | ".join(row) + " |")
+# The same runs as ratios within each round (feny's pass against Embree's right after it, so
+# that a change of host speed between rounds cancels): median and range over the rounds.
+print()
+print("| mesh | build ms ratio | single | packet8 | occluded1 | occluded8 |")
+print("|---|---:|---:|---:|---:|---:|")
+for name in names:
+    runs = {t: [lines(work / f"{name}.{t}.{r}") for r in range(1, rounds + 1)] for t in ("feny", "embree")}
+    def ratios(key, field):
+        rs = sorted(float(f[key][field]) / float(e[key][field]) for f, e in zip(runs["feny"], runs["embree"]))
+        mid = len(rs) // 2
+        med = rs[mid] if len(rs) % 2 else (rs[mid - 1] + rs[mid]) / 2
+        return f"{med:.2f}x ({rs[0]:.2f}-{rs[-1]:.2f})"
+    print("| " + " | ".join([name, ratios("build", "ms")] + [ratios(m, "Mrays/s") for m in ["single", "packet8", "occluded1", "occluded8"]]) + " |")
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
 print(f"\nfeny / Embree 3.13.5 (MEDIUM, coherent); Mrays/s at 1920x1080, best pass of 5 after a warm-up;")
-print(f"build: fastest of 3; best of {rounds} alternating rounds; {threads} threads on {cpu}.")
+print(f"build: fastest of 3; first table: each tracer's best of {rounds} alternating rounds; second: feny / Embree")
+print(f"within each round, median (lowest-highest) over the rounds; {threads} threads on {cpu}.")
 PY
