@@ -904,6 +904,14 @@ mod avx2 {
             M256(unsafe { _mm256_cmp_ps::<_CMP_LE_OS>(self.0, o.0) })
         }
         #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            M256(unsafe { _mm256_min_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            M256(unsafe { _mm256_max_ps(self.0, o.0) })
+        }
+        #[inline(always)]
         fn and_not(a: Self, b: Self) -> Self {
             M256(unsafe { _mm256_andnot_ps(b.0, a.0) })
         }
@@ -1096,6 +1104,14 @@ mod avx512 {
             unsafe { _mm256_cmp_ps_mask::<_CMP_LE_OS>(self.0, o.0) }
         }
         #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            M256k(unsafe { _mm256_min_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            M256k(unsafe { _mm256_max_ps(self.0, o.0) })
+        }
+        #[inline(always)]
         fn and_not(a: __mmask8, b: __mmask8) -> __mmask8 {
             a & !b
         }
@@ -1145,6 +1161,14 @@ mod avx512 {
         #[inline(always)]
         fn le(self, o: Self) -> __mmask16 {
             unsafe { _mm512_cmp_ps_mask::<_CMP_LE_OS>(self.0, o.0) }
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            M512k(unsafe { _mm512_min_ps(self.0, o.0) })
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            M512k(unsafe { _mm512_max_ps(self.0, o.0) })
         }
         #[inline(always)]
         fn and_not(a: __mmask16, b: __mmask16) -> __mmask16 {

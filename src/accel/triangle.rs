@@ -112,6 +112,10 @@ pub(crate) trait Lanes:
     fn eq(self, o: Self) -> Self::Mask;
     fn ge(self, o: Self) -> Self::Mask;
     fn le(self, o: Self) -> Self::Mask;
+    /// Lane minimum and maximum (a NaN operand gives either operand: the test rejects NaN
+    /// lanes by their `det`).
+    fn min(self, o: Self) -> Self;
+    fn max(self, o: Self) -> Self;
     /// `a & !b`.
     fn and_not(a: Self::Mask, b: Self::Mask) -> Self::Mask;
     /// Bit `l` set = lane `l` true.
@@ -144,6 +148,14 @@ impl Lanes for f32 {
     #[inline(always)]
     fn le(self, o: Self) -> bool {
         self <= o
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        f32::min(self, o)
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        f32::max(self, o)
     }
     #[inline(always)]
     fn and_not(a: bool, b: bool) -> bool {
@@ -186,6 +198,14 @@ macro_rules! wide_lanes {
                 self.simd_le(o)
             }
             #[inline(always)]
+            fn min(self, o: Self) -> Self {
+                self.fast_min(o)
+            }
+            #[inline(always)]
+            fn max(self, o: Self) -> Self {
+                self.fast_max(o)
+            }
+            #[inline(always)]
             fn and_not(a: Self, b: Self) -> Self {
                 a & !b
             }
@@ -223,18 +243,20 @@ pub(crate) fn woop_lanes<L: Lanes>(rel: &[L; 9], sx: L, sy: L, sz: L) -> (u32, L
 
     // A lane with an edge function below zero and one above fails the sign test whatever the
     // double-precision recomputation below makes of the zero ones (it only changes exact
-    // zeros; NaN fails both tests): most slots of a leaf are missed, so they stop here.
+    // zeros): most slots of a leaf are missed, so they stop here. The signs agree when the
+    // least edge function is at least 0 or the greatest at most 0 (two compares instead of
+    // six); a NaN edge function may pass, and its lane's `det` is NaN, which
+    // [`woop_finish`] rejects.
     let zero = L::zero();
-    let maybe_pos = u.ge(zero) & v.ge(zero) & w.ge(zero);
-    let maybe_neg = u.le(zero) & v.le(zero) & w.le(zero);
-    if L::bits(maybe_pos | maybe_neg) == 0 {
+    let maybe = u.min(v).min(w).ge(zero) | u.max(v).max(w).le(zero);
+    if L::bits(maybe) == 0 {
         return (0, zero, zero, zero, zero);
     }
 
     // Recompute edges that came out exactly zero in double precision (paper, fig. 6)
     let any_zero = L::bits(u.eq(zero) | v.eq(zero) | w.eq(zero));
     if any_zero == 0 {
-        return woop_finish(u, v, w, maybe_pos | maybe_neg, az, bz, cz, sz);
+        return woop_finish(u, v, w, maybe, az, bz, cz, sz);
     }
     {
         let xy = [ax, ay, bx, by, cx, cy].map(L::to_lanes);
@@ -250,7 +272,8 @@ pub(crate) fn woop_lanes<L: Lanes>(rel: &[L; 9], sx: L, sy: L, sz: L) -> (u32, L
 }
 
 /// The end of [`woop_lanes`] from the final edge functions and the lanes inside: drops the
-/// parallel ones (`det == 0`), then the hit distance from the interpolated sheared z.
+/// parallel ones (`det == 0`) and those with a NaN edge function (`det` NaN), then the hit
+/// distance from the interpolated sheared z.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn woop_finish<L: Lanes>(
@@ -265,7 +288,7 @@ fn woop_finish<L: Lanes>(
 ) -> (u32, L, L, L, L) {
     let zero = L::zero();
     let det = (u + v) + w;
-    let ok = L::bits(L::and_not(inside, det.eq(zero)));
+    let ok = L::bits(L::and_not(inside & det.eq(det), det.eq(zero)));
     if ok == 0 {
         return (0, zero, zero, zero, zero);
     }
@@ -465,4 +488,56 @@ impl WoopRay8 {
 pub(crate) fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f32x8, f32x8, f32x8) {
     let rel = std::array::from_fn(|c| f32x8::splat(rel[c].as_array()[j]));
     woop_lanes(&rel, r.sx, r.sy, r.sz)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Edge functions `u > 0`, `v` NaN (`inf * 0`), `w = +inf` in lane 0: their least and greatest
+    /// pass the sign test, so only `det` (NaN) can reject the lane. Lane 1 is a plain hit at
+    /// `t = 2`, lanes 2 and 3 plain misses (edge functions of both signs).
+    fn lanes_with_a_nan_edge() -> [[f32; 4]; 9] {
+        // rel = [ax, ay, az, bx, by, bz, cx, cy, cz] per lane; with sx = sy = 0 the shear is
+        // the identity: u = cx*by - cy*bx, v = ax*cy - ay*cx, w = bx*ay - by*ax
+        [
+            [f32::INFINITY, -1.0, 1.0, 3.0],
+            [0.0, -1.0, 1.0, 3.0],
+            [1.0, 2.0, 2.0, 2.0],
+            [1.0, 1.0, 2.0, -1.0],
+            [-1.0, -1.0, 1.0, 1.0],
+            [1.0, 2.0, 2.0, 2.0],
+            [-1.0, 0.0, 1.0, -2.0],
+            [0.0, 1.0, 2.0, 1.0],
+            [1.0, 2.0, 2.0, 2.0],
+        ]
+    }
+
+    #[test]
+    fn a_nan_edge_function_is_never_a_hit_in_any_lane_width() {
+        let rel = lanes_with_a_nan_edge();
+        // the scalar kernel, lane by lane
+        let scalar: Vec<(u32, f32)> = (0..4)
+            .map(|l| {
+                let r: [f32; 9] = std::array::from_fn(|c| rel[c][l]);
+                let (ok, t, ..) = woop_lanes::<f32>(&r, 0.0, 0.0, 1.0);
+                (ok, if ok != 0 { t } else { 0.0 })
+            })
+            .collect();
+        // lane 0: u = cx*by - cy*bx = (-1)(-1) - 0 > 0, v = inf * 0 - ... = NaN, w = +inf
+        assert_eq!(scalar[0], (0, 0.0));
+        assert_eq!(scalar[1], (1, 2.0));
+        assert_eq!(scalar[2].0, 0);
+        assert_eq!(scalar[3].0, 0);
+        // 4 and 8 lanes give the same mask and t
+        let r4: [f32x4; 9] = rel.map(f32x4::from);
+        let (m4, t4, ..) = woop_lanes(&r4, f32x4::ZERO, f32x4::ZERO, f32x4::ONE);
+        assert_eq!(m4, 0b0010);
+        assert_eq!(t4.to_array()[1], 2.0);
+        let r8: [f32x8; 9] =
+            rel.map(|c| f32x8::from([c[0], c[1], c[2], c[3], c[0], c[1], c[2], c[3]]));
+        let (m8, t8, ..) = woop_lanes(&r8, f32x8::ZERO, f32x8::ZERO, f32x8::ONE);
+        assert_eq!(m8, 0b0010_0010);
+        assert_eq!(t8.to_array()[5], 2.0);
+    }
 }
