@@ -9,7 +9,7 @@
 mod common;
 mod rng;
 
-use feny::accel::{Aabb, Bvh, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh};
+use feny::accel::{Aabb, Bvh, HitPacket, Kernel, PACKET_LANES, Ray, RayPacket, TriangleBvh, brute};
 use glam::Vec3;
 use rng::Rng;
 
@@ -108,7 +108,19 @@ fn compare(name: &str, tris: &[[Vec3; 3]], rng: &mut Rng) -> usize {
     let mut base = base.clone();
     assert!(base.set_kernel(Kernel::Sse2));
     let rays = random_rays(rng, base.bounds(), 3000);
-    let mut packets = camera_packets(base.bounds(), 64, 48);
+    let packets = camera_packets(base.bounds(), 64, 48);
+    compare_rays(name, &base, &rays, packets, rng)
+}
+
+/// [`compare`] on the given rays and packets (to which packets of `rays` with random active
+/// masks are added), against `base` on the baseline kernel.
+fn compare_rays(
+    name: &str,
+    base: &TriangleBvh,
+    rays: &[Ray],
+    mut packets: Vec<RayPacket>,
+    rng: &mut Rng,
+) -> usize {
     // random (incoherent) packets with random active masks
     for chunk in rays.chunks(PACKET_LANES) {
         let mut rp = RayPacket::default();
@@ -123,7 +135,7 @@ fn compare(name: &str, tris: &[[Vec3; 3]], rng: &mut Rng) -> usize {
         let mut bvh = base.clone();
         assert!(bvh.set_kernel(kernel));
         assert_eq!(bvh.kernel(), kernel);
-        for ray in &rays {
+        for ray in rays {
             let expected = base.intersect(ray);
             hit_count += expected.is_some() as usize;
             let got = bvh.intersect(ray);
@@ -145,6 +157,54 @@ fn compare(name: &str, tris: &[[Vec3; 3]], rng: &mut Rng) -> usize {
         }
     }
     hit_count / Kernel::supported().len()
+}
+
+/// Triangles 1e17 to 1e21 away from the rays' origin, as large as their distance: the triangle
+/// test's edge functions (products of coordinates) overflow to infinity or NaN in some lanes,
+/// and every kernel must reject those lanes as the baseline does (the sign test alone lets a
+/// NaN edge function through; its NaN `det` rejects it).
+#[test]
+fn every_supported_kernel_equals_the_baseline_where_edge_functions_overflow() {
+    let mut rng = Rng(0x0bad_f00d_1234_5678);
+    let tris: Vec<[Vec3; 3]> = (0..2000)
+        .map(|_| {
+            let s = 10f32.powf(rng.range(10.0, 21.0));
+            let c = rng.unit() * s;
+            [0; 3].map(|_| c + rng.unit() * (0.6 * s))
+        })
+        .collect();
+    let mut base = TriangleBvh::build(&tris);
+    assert!(base.set_kernel(Kernel::Sse2));
+    let rays: Vec<Ray> = (0..3000)
+        .map(|_| Ray::new(rng.unit() * 1e3, rng.unit()))
+        .collect();
+    // packets of one origin, as camera rays are
+    let packets = (0..200)
+        .map(|_| {
+            let mut rp = RayPacket::default();
+            let d = rng.unit();
+            for l in 0..PACKET_LANES {
+                rp.set(
+                    l,
+                    &Ray::new(Vec3::ZERO, (d + rng.unit() * 0.05).normalize()),
+                );
+            }
+            rp
+        })
+        .collect();
+    // the baseline finds what brute force finds
+    for ray in &rays {
+        let bits = |h: Option<feny::accel::Hit>| h.map(|h| (h.t.to_bits(), h.prim));
+        assert_eq!(
+            bits(base.intersect(ray)),
+            bits(brute::intersect(&tris, ray)),
+            "{ray:?}"
+        );
+        assert_eq!(base.occluded(ray), brute::occluded(&tris, ray), "{ray:?}");
+    }
+    // the near triangles are hit; the occlusion queries test far ones too (any order)
+    let hits = compare_rays("overflowing edges", &base, &rays, packets, &mut rng);
+    assert!(hits > 100, "{hits} of 3000 rays hit");
 }
 
 #[test]

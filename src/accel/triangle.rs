@@ -222,7 +222,7 @@ wide_lanes!(f32x8, 8);
 /// The watertight test, one ray/triangle pair per lane, on the triangle's vertices
 /// translated to the ray origin and permuted to the ray's axes
 /// (`rel = [ax, ay, az, bx, by, bz, cx, cy, cz]`) and the ray's shear constants.
-/// Returns the mask of lanes hit (sign test passed, `det != 0`), `t` per lane, and
+/// Returns the mask of lanes hit (sign test passed, `det` neither 0 nor NaN), `t` per lane, and
 /// `v`, `w`, `det` for the barycentrics `(v / det, w / det)` of the hit that is kept. The single kernel behind [`woop1`],
 /// [`woop4`], [`woop8`] and the AVX2 8-lane test.
 #[inline(always)]
@@ -498,8 +498,8 @@ mod tests {
     /// pass the sign test, so only `det` (NaN) can reject the lane. Lane 1 is a plain hit at
     /// `t = 2`, lanes 2 and 3 plain misses (edge functions of both signs).
     fn lanes_with_a_nan_edge() -> [[f32; 4]; 9] {
-        // rel = [ax, ay, az, bx, by, bz, cx, cy, cz] per lane; with sx = sy = 0 the shear is
-        // the identity: u = cx*by - cy*bx, v = ax*cy - ay*cx, w = bx*ay - by*ax
+        // rows ax, ay, az, bx, by, bz, cx, cy, cz; columns the lanes. With sx = sy = 0 the
+        // shear is the identity: u = cx*by - cy*bx, v = ax*cy - ay*cx, w = bx*ay - by*ax
         [
             [f32::INFINITY, -1.0, 1.0, 3.0],
             [0.0, -1.0, 1.0, 3.0],
