@@ -159,10 +159,12 @@ fn compare_rays(
     hit_count / Kernel::supported().len()
 }
 
-/// Triangles 1e17 to 1e21 away from the rays' origin, as large as their distance: the triangle
-/// test's edge functions (products of coordinates) overflow to infinity or NaN in some lanes,
-/// and every kernel must reject those lanes as the baseline does (the sign test alone lets a
-/// NaN edge function through; its NaN `det` rejects it).
+/// Triangles 1e10 to 1e21 away from the rays' origin, as large as their distance: beyond about
+/// 1e19 the triangle test's edge functions (products of coordinates) overflow to infinity or
+/// NaN, and every kernel must find the baseline's hits, and the baseline brute force's. (That
+/// each kernel's hit mask drops a NaN edge function, which can pass the sign test, is the unit
+/// test `every_kernel_rejects_a_nan_edge_function_in_its_8_ray_test`; here its `t`, NaN, would
+/// fail the interval test anyway.)
 #[test]
 fn every_supported_kernel_equals_the_baseline_where_edge_functions_overflow() {
     let mut rng = Rng(0x0bad_f00d_1234_5678);

@@ -1218,3 +1218,43 @@ mod avx512 {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::triangle::WoopRay8;
+    use crate::accel::triangle::tests::lanes_with_a_nan_edge;
+
+    /// The 8-ray tests of every kernel (and AVX-512's two-slot test) on the slots of
+    /// `lanes_with_a_nan_edge`, all 8 rays alike: slot 0 has a NaN edge function that passes the
+    /// sign test, slot 1 is a hit at `t = 2`, slots 2 and 3 are misses.
+    #[test]
+    fn every_kernel_rejects_a_nan_edge_function_in_its_8_ray_test() {
+        let rel = lanes_with_a_nan_edge().map(f32x4::from);
+        let r = WoopRay8 {
+            org: [0.0; 3],
+            k: [0, 1, 2],
+            sx: f32x8::ZERO,
+            sy: f32x8::ZERO,
+            sz: f32x8::ONE,
+        };
+        for kernel in Kernel::supported() {
+            let slots: Vec<(u32, [f32; 8])> = (0..4)
+                .map(|j| {
+                    dispatch!(kernel, I => {
+                        let (m, t, ..) = I::woop8(&r, &rel, j);
+                        (m, t.store())
+                    })
+                })
+                .collect();
+            let name = kernel.name();
+            assert_eq!(slots[0].0, 0, "{name}: the NaN slot");
+            assert_eq!(slots[1], (0xff, [2.0; 8]), "{name}: the hit slot");
+            assert_eq!((slots[2].0, slots[3].0), (0, 0), "{name}: the missed slots");
+            let pairs: Vec<u32> = (0..2)
+                .map(|p| dispatch!(kernel, I => I::woop8_pair(&r, &rel, p).0))
+                .collect();
+            assert_eq!(pairs, [0xff00, 0], "{name}: two slots at a time");
+        }
+    }
+}

@@ -491,13 +491,13 @@ pub(crate) fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> (u32, f32x8, f3
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// Edge functions `u > 0`, `v` NaN (`inf * 0`), `w = +inf` in lane 0: their least and greatest
     /// pass the sign test, so only `det` (NaN) can reject the lane. Lane 1 is a plain hit at
     /// `t = 2`, lanes 2 and 3 plain misses (edge functions of both signs).
-    fn lanes_with_a_nan_edge() -> [[f32; 4]; 9] {
+    pub(crate) fn lanes_with_a_nan_edge() -> [[f32; 4]; 9] {
         // rows ax, ay, az, bx, by, bz, cx, cy, cz; columns the lanes. With sx = sy = 0 the
         // shear is the identity: u = cx*by - cy*bx, v = ax*cy - ay*cx, w = bx*ay - by*ax
         [
