@@ -56,7 +56,7 @@ for round in $(seq "$rounds"); do
 done
 # Each tracer's best figure over the rounds (fastest build, highest throughput).
 python3 - "$work" "$rounds" "$threads" "${names[@]}" <<'PY'
-import re, sys, pathlib, platform
+import re, sys, pathlib, platform, statistics
 work, rounds, threads = pathlib.Path(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
 names = sys.argv[4:]
 def lines(path):
@@ -71,10 +71,13 @@ def lines(path):
             continue
         out.setdefault(key, kv)
     return out
+# every round's figures of each tracer, per mesh (read once, for both tables)
+parsed = {name: {t: [lines(work / f"{name}.{t}.{r}") for r in range(1, rounds + 1)] for t in ("feny", "embree")}
+          for name in names}
 print("| mesh | triangles | build ms (feny / Embree) | bytes/tri | single | packet8 | occluded1 | occluded8 | hits | tsum rel. diff |")
 print("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 for name in names:
-    runs = {t: [lines(work / f"{name}.{t}.{r}") for r in range(1, rounds + 1)] for t in ("feny", "embree")}
+    runs = parsed[name]
     best = lambda t, key, field, pick: pick(float(r[key][field]) for r in runs[t])
     f, e = runs["feny"][0], runs["embree"][0]
     bf, be = best("feny", "build", "ms", min), best("embree", "build", "ms", min)
@@ -92,12 +95,10 @@ print()
 print("| mesh | build ms ratio | single | packet8 | occluded1 | occluded8 |")
 print("|---|---:|---:|---:|---:|---:|")
 for name in names:
-    runs = {t: [lines(work / f"{name}.{t}.{r}") for r in range(1, rounds + 1)] for t in ("feny", "embree")}
+    runs = parsed[name]
     def ratios(key, field):
-        rs = sorted(float(f[key][field]) / float(e[key][field]) for f, e in zip(runs["feny"], runs["embree"]))
-        mid = len(rs) // 2
-        med = rs[mid] if len(rs) % 2 else (rs[mid - 1] + rs[mid]) / 2
-        return f"{med:.2f}x ({rs[0]:.2f}-{rs[-1]:.2f})"
+        rs = [float(f[key][field]) / float(e[key][field]) for f, e in zip(runs["feny"], runs["embree"])]
+        return f"{statistics.median(rs):.2f}x ({min(rs):.2f}-{max(rs):.2f})"
     print("| " + " | ".join([name, ratios("build", "ms")] + [ratios(m, "Mrays/s") for m in ["single", "packet8", "occluded1", "occluded8"]]) + " |")
 cpu = next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo") if l.startswith("model name")), platform.processor())
 print(f"\nfeny / Embree 3.13.5 (MEDIUM, coherent); Mrays/s at 1920x1080, best pass of 5 after a warm-up;")
