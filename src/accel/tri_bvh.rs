@@ -263,8 +263,12 @@ struct PacketBest {
     /// `f32::from_bits(prim)`, so that the lanes move with the f32 selects
     /// (`u32::MAX` = no hit yet).
     prim: [f32; PACKET_LANES],
+    /// The barycentrics times `det`: the 8-lane test keeps its hits' undivided edge
+    /// functions and the divisions wait for the lanes' final hits (same operands, same bits).
     u: [f32; PACKET_LANES],
     v: [f32; PACKET_LANES],
+    /// The divisor of `u` and `v` (1 for a lane set by [`PacketBest::set_lane`]).
+    det: [f32; PACKET_LANES],
     /// Lanes with a hit (`prim != u32::MAX`).
     hit: u32,
 }
@@ -277,6 +281,7 @@ impl PacketBest {
             prim: [f32::from_bits(u32::MAX); PACKET_LANES],
             u: [0.0; PACKET_LANES],
             v: [0.0; PACKET_LANES],
+            det: [1.0; PACKET_LANES],
             hit: 0,
         }
     }
@@ -285,8 +290,8 @@ impl PacketBest {
         Closest {
             t: self.t[l],
             prim: self.prim[l].to_bits(),
-            u: self.u[l],
-            v: self.v[l],
+            u: self.u[l] / self.det[l],
+            v: self.v[l] / self.det[l],
         }
     }
     #[inline(always)]
@@ -295,6 +300,7 @@ impl PacketBest {
         self.prim[l] = f32::from_bits(c.prim);
         self.u[l] = c.u;
         self.v[l] = c.v;
+        self.det[l] = 1.0;
         if c.prim != u32::MAX {
             self.hit |= 1 << l;
         }
@@ -391,11 +397,12 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                         if better == 0 {
                             return false;
                         }
-                        // the divisions of `accept`, 8 at once (same bits per lane)
+                        // the divisions of `accept` wait for the final hits
                         set_lanes(&mut best.t, t, better);
                         set_lanes(&mut best.prim, I::V8::splat(f32::from_bits(prim)), better);
-                        set_lanes(&mut best.u, v / det, better);
-                        set_lanes(&mut best.v, w / det, better);
+                        set_lanes(&mut best.u, v, better);
+                        set_lanes(&mut best.v, w, better);
+                        set_lanes(&mut best.det, det, better);
                         best.hit |= better;
                         changed |= better;
                     } else {
@@ -734,8 +741,9 @@ impl TriangleBvh {
                 .select(I::V8::splat(f32::INFINITY), best.hit)
                 .store();
             hits.prim = best.prim.map(f32::to_bits);
-            hits.u = best.u;
-            hits.v = best.v;
+            let det = I::V8::load(&best.det);
+            hits.u = (I::V8::load(&best.u) / det).store();
+            hits.v = (I::V8::load(&best.v) / det).store();
         } else {
             let mut store = |l: usize| {
                 let h = best.lane(l);
