@@ -91,21 +91,30 @@ impl<T: Copy, const N: usize> Slots<T, N> {
 /// line). The offsets are constants of `T`. No-op on other targets.
 #[inline(always)]
 pub(crate) fn prefetch_lines<T>(x: &T) {
+    prefetch_item(std::slice::from_ref(x), 0);
+}
+
+/// [`prefetch_lines`] of `items[i]` without a bounds check: the address is computed with
+/// wrapping arithmetic, and a prefetch of an address outside `items` (a wrong `i`) only
+/// loads a useless line, it never faults.
+#[inline(always)]
+pub(crate) fn prefetch_item<T>(items: &[T], i: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let p = x as *const T as *const i8;
+        let p = items.as_ptr().wrapping_add(i) as *const i8;
         let size = size_of::<T>();
-        // SAFETY (both blocks): prefetching never faults; every address is inside `x`
+        // SAFETY (both blocks): prefetching never faults, and the addresses are only passed
+        // to the prefetch instruction, never dereferenced
         for line in 0..size.div_ceil(64) {
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(64 * line)) };
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(64 * line)) };
         }
         if align_of::<T>() < 64 && size > 0 {
-            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.add(size - 1)) };
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(p.wrapping_add(size - 1)) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = x;
+    let _ = (items, i);
 }
 
 /// The slots set in a child mask, lowest first or (`high_first`) highest first: a node's
@@ -151,10 +160,8 @@ fn first_slot(mask: u32, high_first: bool) -> usize {
 /// Hints the cache to load interior node `r` (no-op for leaves).
 #[inline(always)]
 fn prefetch(nodes: &[Node], r: u32) {
-    if r & LEAF_BIT == 0
-        && let Some(n) = nodes.get(r as usize)
-    {
-        prefetch_lines(n);
+    if r & LEAF_BIT == 0 {
+        prefetch_item(nodes, r as usize);
     }
 }
 

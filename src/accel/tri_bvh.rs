@@ -10,8 +10,8 @@ use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
 use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
-    PacketRays, frustum_with, lane_ray, octant_groups, prefetch_lines, traverse_frustum_with,
-    traverse_packet_with, traverse_with,
+    PacketRays, frustum_with, lane_ray, octant_groups, prefetch_item, prefetch_lines,
+    traverse_frustum_with, traverse_packet_with, traverse_with,
 };
 use super::triangle::{TriBlock, WoopRay, WoopRay4, WoopRay8, is_valid_triangle, woop4};
 use super::{Aabb, AcceptAll, BvhStats, Hit, HitFilter, HitPacket, PACKET_LANES, Ray, RayPacket};
@@ -639,9 +639,7 @@ impl TriangleBvh {
     /// Hints the cache to load the (first) block of leaf `r`.
     #[inline(always)]
     fn prefetch_leaf(&self, r: u32) {
-        if let Some(b) = self.blocks.get(leaf_blocks(r).0) {
-            prefetch_lines(b);
-        }
+        prefetch_item(&self.blocks, leaf_blocks(r).0);
     }
 
     #[inline(always)]
