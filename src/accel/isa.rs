@@ -1011,10 +1011,10 @@ mod avx2 {
         }
     }
 
-    // `target_feature` (not `inline(always)`): inlined into the AVX2 queries, and a
-    // single call where a closure of theirs (compiled without AVX) uses it
-    #[target_feature(enable = "avx2,fma")]
-    #[inline]
+    // `inline(always)` (as the lane operations): with `target_feature` and `inline`, LLVM
+    // left it out of line in the AVX2 any-hit packet query (a call per slot, its five
+    // results through memory)
+    #[inline(always)]
     pub unsafe fn woop8(r: &WoopRay8, rel: &[f32x4; 9], j: usize) -> super::Woop8<M256> {
         unsafe {
             let rel = std::array::from_fn(|c| M256(_mm256_set1_ps(rel[c].as_array()[j])));
