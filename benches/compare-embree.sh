@@ -9,6 +9,9 @@
 #   CHRT="chrt -f 10" benches/compare-embree.sh 2     (both tracers at real-time priority, as root:
 #                                    on a shared or small guest, other tasks then cannot take a core
 #                                    mid-run; the same prefix runs both tracers)
+#   ISA=avx2 benches/compare-embree.sh 2     (both tracers held to one instruction set, sse2 or
+#                                    avx2: feny's --kernel and Embree's isa= device setting; by
+#                                    default each picks the widest this CPU runs)
 #
 # Needs (once): apt-get install -y libembree-dev && cp -r ../shared/anchors /tmp/anchors &&
 # /tmp/anchors/embree/build.sh   (shared/ is read-only, so the harness is built in a copy).
@@ -45,13 +48,20 @@ for entry in "${cams[@]}"; do
 done
 rounds=${ROUNDS:-3}
 read -r -a prefix <<< "${CHRT:-}"
+isa_feny=()
+isa_embree=()
+case "${ISA:-}" in
+  "") ;;
+  sse2 | avx2) isa_feny=(--kernel "$ISA"); isa_embree=(--device-config "isa=$ISA") ;;
+  *) echo "ISA must be sse2 or avx2, not '$ISA'" >&2; exit 2 ;;
+esac
 for round in $(seq "$rounds"); do
   for entry in "${cams[@]}"; do
     IFS='|' read -r name mesh eye target vfov <<< "$entry"
     [[ " ${names[*]} " == *" $name "* ]] || continue
     cam=(--width 1920 --height 1080 --eye "$eye" --target "$target" --up 0,1,0 --vfov "$vfov" --threads "$threads" --repeat 5 --build-repeat 3)
-    "${prefix[@]}" "$feny" bench "$mesh" "${cam[@]}" > "$work/$name.feny.$round"
-    "${prefix[@]}" "$embree" "$mesh" "${cam[@]}" --quality medium --modes single,packet8,occluded1,occluded8 > "$work/$name.embree.$round" 2>/dev/null
+    "${prefix[@]}" "$feny" bench "$mesh" "${cam[@]}" "${isa_feny[@]}" > "$work/$name.feny.$round"
+    "${prefix[@]}" "$embree" "$mesh" "${cam[@]}" "${isa_embree[@]}" --quality medium --modes single,packet8,occluded1,occluded8 > "$work/$name.embree.$round" 2>/dev/null
   done
 done
 # Each tracer's best figure over the rounds (fastest build, highest throughput).
