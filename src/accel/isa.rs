@@ -1011,6 +1011,10 @@ mod avx2 {
         }
     }
 
+    /// The 8-ray test of slot `j` ([`woop_lanes`] on [`M256`]).
+    ///
+    /// # Safety
+    /// Only where AVX2 is present (the AVX2 and AVX-512 queries).
     // `inline(always)` (as the lane operations): with `target_feature` and `inline`, LLVM
     // left it out of line in the AVX2 any-hit packet query (a call per slot, its five
     // results through memory)
