@@ -180,7 +180,8 @@ fn every_supported_kernel_equals_the_baseline_where_edge_functions_overflow() {
     let rays: Vec<Ray> = (0..3000)
         .map(|_| Ray::new(rng.unit() * 1e3, rng.unit()))
         .collect();
-    // packets of one origin, as camera rays are
+    // packets of one origin, as camera rays are, and narrow enough (0.1 degrees) for the frustum
+    // and the 8-ray triangle test
     let packets = (0..200)
         .map(|_| {
             let mut rp = RayPacket::default();
@@ -188,7 +189,7 @@ fn every_supported_kernel_equals_the_baseline_where_edge_functions_overflow() {
             for l in 0..PACKET_LANES {
                 rp.set(
                     l,
-                    &Ray::new(Vec3::ZERO, (d + rng.unit() * 0.05).normalize()),
+                    &Ray::new(Vec3::ZERO, (d + rng.unit() * 0.002).normalize()),
                 );
             }
             rp

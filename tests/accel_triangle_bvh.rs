@@ -267,30 +267,31 @@ fn camera_packets_match_single_and_brute() {
     use feny::throughput::BenchCamera;
     let mut tris = common::icosphere(2, 1.0, Vec3::ZERO);
     tris.extend(common::icosphere(1, 0.4, Vec3::new(0.9, 0.5, 0.5)));
-    // 40 degrees over 64 pixels: a packet's lanes spread too far for the frustum, so they are
-    // traced one by one; 2 degrees: the frustum and the 8-lane triangle test (whose
-    // barycentrics are divided once, at the end)
-    for (vfov_deg, eye) in [(40.0, [0.3, 0.2, 3.5]), (2.0, [0.25, 0.15, 3.5])] {
-        let cam = BenchCamera {
-            width: 64,
-            height: 48,
-            eye,
-            target: [0.0, 0.0, 0.0],
-            up: [0.0, 1.0, 0.0],
-            vfov_deg,
-        };
-        let dirs = cam.directions();
-        // 4x2 pixel blocks, as a renderer packs them
-        let rays: Vec<Ray> = (0..cam.height / 2)
-            .flat_map(|by| (0..cam.width / 4).map(move |bx| (bx, by)))
-            .flat_map(|(bx, by)| (0..8).map(move |l| (4 * bx + l % 4, 2 * by + l / 4)))
-            .map(|(x, y)| Ray::new(cam.origin(), dirs[(y * cam.width + x) as usize]))
-            .collect();
-        let masks: Vec<u8> = (0..rays.len() / 8)
-            .map(|i| if i % 5 == 0 { 0b1011_0110 } else { 0xff })
-            .collect();
-        check(&tris, &rays, &masks).expect("camera rays");
-    }
+    let (eye, target) = (Vec3::new(0.3, 0.2, 3.5), Vec3::ZERO);
+    let cam = BenchCamera {
+        width: 64,
+        height: 48,
+        eye: eye.as_dvec3().to_array(),
+        target: [0.0, 0.0, 0.0],
+        up: [0.0, 1.0, 0.0],
+        vfov_deg: 40.0,
+    };
+    let masks: Vec<u8> = (0..64 * 48 / 8)
+        .map(|i| if i % 5 == 0 { 0b1011_0110 } else { 0xff })
+        .collect();
+    // 8 pixels of a row per packet: too spread for the frustum, the lanes are traced one by one
+    let rows: Vec<Ray> = cam
+        .directions()
+        .iter()
+        .map(|&d| Ray::new(cam.origin(), d))
+        .collect();
+    check(&tris, &rows, &masks).expect("camera rays in rows");
+    // 4x2 pixel blocks, as the renderer packs them: the frustum and the 8-lane triangle test
+    let blocks: Vec<Ray> = common::camera_packets(eye, target, 40.0, 64, 48)
+        .iter()
+        .flat_map(|rp| (0..PACKET_LANES).map(|l| rp.get(l)))
+        .collect();
+    check(&tris, &blocks, &masks).expect("camera rays in 4x2 blocks");
 }
 
 #[test]

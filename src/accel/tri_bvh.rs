@@ -285,6 +285,18 @@ impl PacketBest {
             hit: 0,
         }
     }
+    /// Lane `l`'s best hit as [`accept`] reads it: `t` and `prim` only (`u` and `v` 0, so
+    /// that no division is made for a lane whose hit does not change).
+    #[inline(always)]
+    fn lane_key(&self, l: usize) -> Closest {
+        Closest {
+            t: self.t[l],
+            prim: self.prim[l].to_bits(),
+            u: 0.0,
+            v: 0.0,
+        }
+    }
+    /// Lane `l`'s best hit, its barycentrics divided.
     #[inline(always)]
     fn lane(&self, l: usize) -> Closest {
         Closest {
@@ -405,7 +417,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                         while m != 0 {
                             let l = m.trailing_zeros() as usize;
                             m &= m - 1;
-                            let mut c = best.lane(l);
+                            let mut c = best.lane_key(l);
                             if accept(&mut c, ta[l], prim, va[l], wa[l], da[l], filter) {
                                 best.set_lane(l, &c);
                                 changed |= 1 << l;
@@ -425,9 +437,13 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             while m != 0 {
                 let l = m.trailing_zeros() as usize;
                 m &= m - 1;
-                let mut c = best.lane(l);
+                let before = best.lane_key(l);
+                let mut c = before;
                 cull[l] = leaf_closest(b, &pw.lane(rays, l), rays.t_min[l], &mut c, filter);
-                best.set_lane(l, &c);
+                // `accept` replaces the whole hit or nothing
+                if (c.t.to_bits(), c.prim) != (before.t.to_bits(), before.prim) {
+                    best.set_lane(l, &c);
+                }
             }
         }
     }
