@@ -157,6 +157,20 @@ fn first_slot(mask: u32, high_first: bool) -> usize {
     }) as usize
 }
 
+/// The slot of `mask` (non-empty) whose stretch inside the frustum, `far - near`, is the
+/// longest (the lowest such slot on ties).
+#[inline(always)]
+fn longest_stretch(mask: u32, near: &[f32; WIDTH], far: &[f32; WIDTH]) -> usize {
+    let mut best = u32::MAX;
+    let mut m = mask;
+    while m != 0 {
+        let i = m.trailing_zeros() as usize;
+        m &= m - 1;
+        best = best.min(child_key(near[i] - far[i], i));
+    }
+    (best & 7) as usize
+}
+
 /// Hints the cache to load interior node `r` (no-op for leaves).
 #[inline(always)]
 fn prefetch(nodes: &[Node], r: u32) {
@@ -239,10 +253,12 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 
 /// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
 /// hit ends the query without descending: a large occluder high in the tree is found at
-/// once). The interior children of the first node (the root, or the node a packet's lane
-/// continues from alone) are visited longest stretch of the ray inside first, the likeliest
-/// to hold a hit; below it, back to front along the node's axis (the children's slots are
-/// ordered along it), which costs no sort keys and no compare on the node-to-node chain.
+/// once). Interior children go back to front along the node's axis (the children's slots are
+/// ordered along it), which costs no sort keys and no compare on the node-to-node chain; at
+/// the first node (the root, or the node a packet's lane continues from alone) the child of
+/// longest stretch of the ray inside goes first, the likeliest to hold a hit, and the others
+/// back to front after it (sorting them all by their stretch visited more nodes: Sponza's
+/// occlusion rays 4.28 against 4.07 per ray, 1.43 against 1.22 leaves).
 /// Zen 5, 1 thread, occluded1: thin +18 %, and on four views of Sponza 6–8 % less time in
 /// all than either order alone (the root's choice decides between a wall and an arch; the
 /// cheap order alone lost 30 % on one view, the keys everywhere cost the mostly-missing
@@ -290,19 +306,18 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 // keys asked for only now, as a ray that its leaves stop or that has one way
                 // down needs none: the huge-triangle mesh's rays lost 21 % to them)
                 I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys);
-                let mut c = [0u32; WIDTH];
-                let mut k = 0;
+                let mut best = u32::MAX;
                 let mut m = inner;
                 while m != 0 {
-                    let i = m.trailing_zeros() as usize;
+                    best = best.min(keys[m.trailing_zeros() as usize]);
                     m &= m - 1;
-                    insert_key(&mut c, k, keys[i]);
-                    k += 1;
                 }
-                for &e in c[1..k].iter().rev() {
-                    stack.push(node.child[(e & 7) as usize]);
+                let first = (best & 7) as usize;
+                let towards_plus = (OCT >> node.axis) & 1 == 0;
+                for i in slot_order(inner & !(1 << first), !towards_plus) {
+                    stack.push(node.child[i]);
                 }
-                cur = node.child[(c[0] & 7) as usize];
+                cur = node.child[first];
                 continue;
             }
             if inner != 0 {
@@ -800,11 +815,11 @@ fn insert_key(c: &mut [u32; WIDTH], k: usize, e: u32) {
 /// per lane.
 ///
 /// With `LEAVES_FIRST` (any-hit queries) the leaf children of a node are visited before its
-/// interior children, the leaves in slot order; the interior children of the root longest
-/// stretch of the frustum inside first, below the root back to front along the node's axis
-/// by the frustum's octant (as single any-hit rays: no sort keys and no insertion sort where
-/// most nodes are visited, the geometry-aware choice where it decides most), and lanes left
-/// to finish one by one are traced in the any-hit order of [`traverse_with`].
+/// interior children, the leaves in slot order; the interior children back to front along
+/// the node's axis by the frustum's octant, at the root the one of longest stretch inside
+/// the frustum first (as single any-hit rays: no sort keys and no sort, the geometry-aware
+/// choice where it decides most), and lanes left to finish one by one are traced in the
+/// any-hit order of [`traverse_with`].
 #[inline(always)]
 pub(crate) fn traverse_packet_with<
     I: Isa,
@@ -920,9 +935,16 @@ pub(crate) fn traverse_frustum_with<
                     m &= m - 1;
                 }
             }
-            // any-hit below the root: leaves, then back to front (the root: longest stretch)
-            if LEAVES_FIRST && cur != root {
-                let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
+            // any hit: leaves, then back to front (at the root the longest stretch first)
+            if LEAVES_FIRST {
+                let at_root = cur == root;
+                let (fm, tn, tf) = if at_root {
+                    let (fm, (tn, tf)) = frustum_hit_span_of::<I>(fr, node, cmax);
+                    (fm, tn, tf)
+                } else {
+                    let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
+                    (fm, tn, [0.0; WIDTH])
+                };
                 // the leaf children hit (those whose lanes' boxes are hit, with `r8`)
                 let mut leaves = fm & node.leaf_mask;
                 let inner = fm & !node.leaf_mask;
@@ -947,11 +969,14 @@ pub(crate) fn traverse_frustum_with<
                     break;
                 }
                 // visited: the leaves in slot order, then the interior children back to front
-                // along the node's axis (slots are ordered along it, slot 0 lowest); pushed in
+                // along the node's axis (slots are ordered along it, slot 0 lowest), at the
+                // root the one of longest stretch inside the frustum before them; pushed in
                 // the reverse of that order, the first one not pushed
                 let towards_plus = (u32::from(fr.oct) >> node.axis) & 1 == 0;
                 let first = if leaves != 0 {
                     first_slot(leaves, false)
+                } else if at_root {
+                    longest_stretch(inner, &tn, &tf)
                 } else {
                     first_slot(inner, towards_plus)
                 };
@@ -966,12 +991,8 @@ pub(crate) fn traverse_frustum_with<
                 cur_lanes = lms[first];
                 continue;
             }
-            let (fm, (tn, tf)) = if LEAVES_FIRST {
-                frustum_hit_span_of::<I>(fr, node, cmax)
-            } else {
-                let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
-                (fm, (tn, [0.0; WIDTH]))
-            };
+            // closest hit: children nearest first by the frustum's entry distance
+            let (fm, tn) = frustum_hit_of::<I>(fr, node, cmax);
             if fm == 0 {
                 break;
             }
@@ -984,7 +1005,7 @@ pub(crate) fn traverse_frustum_with<
                 let i = m.trailing_zeros() as usize;
                 m &= m - 1;
                 let child = node.child[i];
-                if !early && child & LEAF_BIT != 0 {
+                if child & LEAF_BIT != 0 {
                     // the leaf's triangles load while the siblings are sorted and tested
                     prefetch_leaf(child);
                 }
@@ -999,16 +1020,7 @@ pub(crate) fn traverse_frustum_with<
                         alive
                     };
                 }
-                // sort key: the entry distance; any-hit (at the root) the leaves, then the
-                // longest stretch inside
-                let key = if !LEAVES_FIRST {
-                    tn[i]
-                } else if child & LEAF_BIT != 0 {
-                    f32::NEG_INFINITY
-                } else {
-                    tn[i] - tf[i]
-                };
-                insert_by_key(&mut c, k, key, i);
+                insert_by_key(&mut c, k, tn[i], i);
                 k += 1;
             }
             if k == 0 {
@@ -1035,5 +1047,36 @@ pub(crate) fn traverse_frustum_with<
                 break;
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn longest_stretch_picks_the_masked_child_of_longest_stretch() {
+        // stretches far - near: slot 0 10 (not in the mask), 1 2, 3 5, 6 3
+        let mut near = [0.0; WIDTH];
+        let mut far = [0.0; WIDTH];
+        for (i, (n, f)) in [
+            (0, (1.0, 11.0)),
+            (1, (4.0, 6.0)),
+            (3, (2.0, 7.0)),
+            (6, (0.5, 3.5)),
+        ] {
+            near[i] = n;
+            far[i] = f;
+        }
+        assert_eq!(longest_stretch(0b100_1010, &near, &far), 3);
+        assert_eq!(longest_stretch(0b100_0010, &near, &far), 6);
+        assert_eq!(longest_stretch(0b000_0010, &near, &far), 1);
+        // equal stretches: the lower slot
+        near[2] = 1.0;
+        far[2] = 9.0;
+        near[5] = 3.0;
+        far[5] = 11.0;
+        assert_eq!(longest_stretch(0b010_0100, &near, &far), 2);
+        assert_eq!(longest_stretch(0b110_0101, &near, &far), 0);
     }
 }
