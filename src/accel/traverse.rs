@@ -157,18 +157,25 @@ fn first_slot(mask: u32, high_first: bool) -> usize {
     }) as usize
 }
 
-/// The slot of `mask` (non-empty) whose stretch inside the frustum, `far - near`, is the
-/// longest (the lowest such slot on ties).
+/// The slot of `mask` (non-empty) of least `key(slot)`, a [`child_key`] (so ties go to the
+/// lower slot).
 #[inline(always)]
-fn longest_stretch(mask: u32, near: &[f32; WIDTH], far: &[f32; WIDTH]) -> usize {
+fn least_key(mask: u32, key: impl Fn(usize) -> u32) -> usize {
     let mut best = u32::MAX;
     let mut m = mask;
     while m != 0 {
         let i = m.trailing_zeros() as usize;
         m &= m - 1;
-        best = best.min(child_key(near[i] - far[i], i));
+        best = best.min(key(i));
     }
     (best & 7) as usize
+}
+
+/// The slot of `mask` (non-empty) whose stretch inside the frustum, `far - near`, is the
+/// longest (the lowest such slot on ties).
+#[inline(always)]
+fn longest_stretch(mask: u32, near: &[f32; WIDTH], far: &[f32; WIDTH]) -> usize {
+    least_key(mask, |i| child_key(near[i] - far[i], i))
 }
 
 /// Hints the cache to load interior node `r` (no-op for leaves).
@@ -258,9 +265,9 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 /// the first node (the root, or the node a packet's lane continues from alone) the child of
 /// longest stretch of the ray inside goes first, the likeliest to hold a hit, and the others
 /// back to front after it (sorting them all by their stretch visited more nodes: Sponza's
-/// occlusion rays 4.28 against 4.07 per ray, 1.43 against 1.22 leaves).
-/// Zen 5, 1 thread, occluded1: thin +18 %, and on four views of Sponza 6–8 % less time in
-/// all than either order alone (the root's choice decides between a wall and an arch; the
+/// occlusion rays 4.28 against 4.07 per ray, 1.43 against 1.22 leaves). With that full sort
+/// at the root, Zen 5, 1 thread, occluded1: thin +18 %, and on four views of Sponza 6–8 % less
+/// time in all than either order alone (the root's choice decides between a wall and an arch; the
 /// cheap order alone lost 30 % on one view, the keys everywhere cost the mostly-missing
 /// rays of the thin and soup meshes 12–20 %). The stack holds references only: an any-hit
 /// query never lowers the culling distance, so nothing is culled on pop.
@@ -306,13 +313,7 @@ fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
                 // keys asked for only now, as a ray that its leaves stop or that has one way
                 // down needs none: the huge-triangle mesh's rays lost 21 % to them)
                 I::node_hit_keys::<OCT>(nr, node, *cull, &mut keys);
-                let mut best = u32::MAX;
-                let mut m = inner;
-                while m != 0 {
-                    best = best.min(keys[m.trailing_zeros() as usize]);
-                    m &= m - 1;
-                }
-                let first = (best & 7) as usize;
+                let first = least_key(inner, |i| keys[i]);
                 let towards_plus = (OCT >> node.axis) & 1 == 0;
                 for i in slot_order(inner & !(1 << first), !towards_plus) {
                     stack.push(node.child[i]);
@@ -786,12 +787,7 @@ fn masked_culls<I: Isa>(cull: &[f32; PACKET_LANES], lanes: u32) -> (I::V8, f32) 
 /// steers the traversal, the results do not depend on it).
 #[inline(always)]
 fn insert_by_key(c: &mut [u32; WIDTH], k: usize, key: f32, i: usize) {
-    insert_key(c, k, child_key(key, i));
-}
-
-/// Inserts the key `e` (see [`child_key`]) into `c[..k]`, kept ascending.
-#[inline(always)]
-fn insert_key(c: &mut [u32; WIDTH], k: usize, e: u32) {
+    let e = child_key(key, i);
     // at most WIDTH - 1 keys are already in (the clamp only drops the bounds checks)
     let mut j = k.min(WIDTH - 1);
     while j > 0 && c[j - 1] > e {
