@@ -261,16 +261,14 @@ pub(crate) fn traverse_with<I: Isa, const ORDERED: bool, L: FnMut(u32, &mut f32)
 /// Any-hit single-ray loop: the leaf children of a node are tested at once, in slot order (a
 /// hit ends the query without descending: a large occluder high in the tree is found at
 /// once). Interior children go back to front along the node's axis (the children's slots are
-/// ordered along it), which costs no sort keys and no compare on the node-to-node chain; at
+/// ordered along it), which costs no sort keys and no compare on the node-to-node chain. At
 /// the first node (the root, or the node a packet's lane continues from alone) the child of
 /// longest stretch of the ray inside goes first, the likeliest to hold a hit, and the others
-/// back to front after it (sorting them all by their stretch visited more nodes: Sponza's
-/// occlusion rays 4.28 against 4.07 per ray, 1.43 against 1.22 leaves). With that full sort
-/// at the root, Zen 5, 1 thread, occluded1: thin +18 %, and on four views of Sponza 6–8 % less
-/// time in all than either order alone (the root's choice decides between a wall and an arch; the
-/// cheap order alone lost 30 % on one view, the keys everywhere cost the mostly-missing
-/// rays of the thin and soup meshes 12–20 %). The stack holds references only: an any-hit
-/// query never lowers the culling distance, so nothing is culled on pop.
+/// back to front after it: there the choice decides between a wall and an arch (the axis
+/// order alone lost 30 % on one Sponza view), while stretch keys at every node cost the
+/// mostly-missing rays of the thin and soup meshes 12–20 % (docs/benchmarks.md has the
+/// measurements). The stack holds references only: an any-hit query never lowers the culling
+/// distance, so nothing is culled on pop.
 #[inline(always)]
 fn traverse_any_oct<I: Isa, const OCT: u32, L: FnMut(u32, &mut f32) -> bool>(
     nodes: &[Node],
