@@ -334,4 +334,26 @@ impl Frustum {
         }
         (mask, out, out_far)
     }
+
+    /// The mask of [`Self::hit`] for four boxes given as their lower and upper corners in SoA
+    /// (the boxes of a leaf block's triangles): the same operations per lane, so a box is
+    /// rejected only where each ray's own slab test would reject it.
+    #[inline(always)]
+    pub fn hit_boxes4(&self, lo: &[f32x4; 3], hi: &[f32x4; 3], cull: f32) -> u32 {
+        let mut tnear = f32x4::splat(self.tmin);
+        let mut tfar = f32x4::splat(f32::INFINITY);
+        for a in 0..3 {
+            let (pn, pf) = if self.oct & (1 << a) != 0 {
+                (hi[a], lo[a])
+            } else {
+                (lo[a], hi[a])
+            };
+            let xn = pn - f32x4::splat(self.o_near[a]);
+            let xf = pf - f32x4::splat(self.o_far[a]);
+            tnear = (xn * f32x4::splat(self.i_near[a])).fast_max(tnear);
+            tfar = (xf * f32x4::splat(self.i_far[a])).fast_min(tfar);
+        }
+        let tfar = (tfar * f32x4::splat(FAR_SCALE)).fast_min(f32x4::splat(cull));
+        tnear.simd_le(tfar).to_bitmask()
+    }
 }

@@ -8,7 +8,7 @@ use wide::f32x4;
 
 use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
-use super::node::{EMPTY, LEAF_BIT, Node, NodeRay, cull_of};
+use super::node::{EMPTY, Frustum, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
     PacketRays, frustum_with, lane_ray, octant_groups, prefetch_item, prefetch_lines,
     traverse_frustum_with, traverse_packet_with, traverse_with,
@@ -325,21 +325,33 @@ fn set_lanes<V: Vec8>(a: &mut [f32; PACKET_LANES], new: V, bits: u32) {
     *a = new.select(V::load(a), bits).store();
 }
 
-/// Runs `slot(j, woop8 of slot j)` over the slots of a block (given by `rel`) that some lane
-/// hits, in order, until it returns `true`: with [`Isa::PAIRED_WOOP8`] two slots per
-/// [`Isa::woop8_pair`] (one 16-lane test with AVX-512; a pair that no lane hits is skipped
-/// whole), else one [`Isa::woop8`] per slot. All four slots are tested: an unused one (prim
-/// `u32::MAX`) has NaN vertices and is never hit, and a loop of fixed length leaves the branch
-/// predictor no exit to guess (a test of `prim` per slot, before: 10 % more simulated
-/// mispredictions per Sponza packet, callgrind).
+/// Runs `slot(j, woop8 of slot j)` over the slots of a block (given by `rel`) among `slots`
+/// that some lane hits, in order, until it returns `true`: with [`Isa::PAIRED_WOOP8`] two
+/// slots per [`Isa::woop8_pair`] where both are asked for (one 16-lane test with AVX-512; a
+/// pair that no lane hits is skipped whole), else one [`Isa::woop8`] per slot. An unused slot
+/// (prim `u32::MAX`) has NaN vertices and is never hit: it is not tested apart (a test of
+/// `prim` per slot, before: 10 % more simulated mispredictions per Sponza packet, callgrind).
 #[inline(always)]
 fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
     w8: &WoopRay8,
     rel: &[f32x4; 9],
+    slots: u32,
     mut slot: S,
 ) {
     if I::PAIRED_WOOP8 {
         for p in 0..2 {
+            let asked = (slots >> (2 * p)) & 3;
+            if asked != 3 {
+                // one slot of the pair or none: the 8-lane test alone
+                if asked != 0 {
+                    let j = 2 * p + (asked >> 1) as usize;
+                    let r = I::woop8(w8, rel, j);
+                    if r.0 != 0 && slot(j, r) {
+                        return;
+                    }
+                }
+                continue;
+            }
             let (ok2, pair) = I::woop8_pair(w8, rel, p);
             if ok2 == 0 {
                 continue;
@@ -353,6 +365,9 @@ fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
         }
     } else {
         for j in 0..4 {
+            if slots & (1 << j) == 0 {
+                continue;
+            }
             let r = I::woop8(w8, rel, j);
             if r.0 != 0 && slot(j, r) {
                 return;
@@ -361,7 +376,43 @@ fn woop8_slots<I: Isa, S: FnMut(usize, Woop8<I::V8>) -> bool>(
     }
 }
 
+/// The slots of block `b` whose triangle's box the packet's frustum reaches within the
+/// culling distances of `lanes` (all four without a frustum).
+#[inline(always)]
+fn slots_hit<I: Isa>(
+    b: &TriBlock,
+    frustum: Option<&Frustum>,
+    cull: &[f32; PACKET_LANES],
+    lanes: u32,
+) -> u32 {
+    let Some(fr) = frustum else {
+        return 0xf;
+    };
+    let cmax = I::V8::load(cull)
+        .select(I::V8::splat(f32::NEG_INFINITY), lanes)
+        .hmax();
+    let (lo, hi) = b.boxes();
+    fr.hit_boxes4(&lo, &hi, cmax)
+}
+
+/// How many slots of `b` the packet leaf tests run the triangle test on for `lanes` (for
+/// [`TriangleBvh::visits_packet`]).
+fn tested_slots(
+    b: &TriBlock,
+    pw: &PacketWoop,
+    frustum: Option<&Frustum>,
+    cull: &[f32; PACKET_LANES],
+    lanes: u32,
+) -> u64 {
+    if pw.w8.is_some() && lanes.count_ones() >= WOOP8_LANES {
+        u64::from(slots_hit::<Counting>(b, frustum, cull, lanes).count_ones())
+    } else {
+        4
+    }
+}
+
 /// Closest-hit test of a leaf block for the packet lanes `lanes`.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn leaf_closest_packet<I: Isa, F: HitFilter>(
     b: &TriBlock,
@@ -370,16 +421,22 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
     lanes: u32,
     best: &mut PacketBest,
     cull: &mut [f32; PACKET_LANES],
+    frustum: Option<&Frustum>,
     filter: &F,
 ) {
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
+            let slots = slots_hit::<I>(b, frustum, cull, lanes);
+            if slots == 0 {
+                return;
+            }
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
             let mut changed = 0u32;
             woop8_slots::<I, _>(
                 w8,
                 &rel,
+                slots,
                 #[inline(always)]
                 |j, (ok, t, v, w, det)| {
                     let prim = b.prim[j];
@@ -468,6 +525,7 @@ fn leaf_any_packet<I: Isa, F: HitFilter>(
             woop8_slots::<I, _>(
                 w8,
                 &rel,
+                0xf,
                 #[inline(always)]
                 |j, (ok, t, v, w, det)| {
                     let prim = b.prim[j];
@@ -716,12 +774,15 @@ impl TriangleBvh {
         let mut best = PacketBest::new(rays);
         let mut cull: [f32; PACKET_LANES] = std::array::from_fn(|l| cull_of(rays.t_max[l]));
         for (group, o) in octant_groups::<I>(rays, active) {
+            let frustum = frustum_with::<I>(rays, group, o);
             // the frustum alone: the leaves' triangle test decides which lanes hit (a per-lane
-            // box test of leaf children measured slower)
+            // box test of leaf children measured slower); a leaf tests its triangles' boxes
+            // against the frustum first (most of a leaf's triangles are missed by the whole
+            // packet: Sponza's packets skip 74 % of their triangle tests)
             traverse_frustum_with::<I, false, _, _, _>(
                 &self.nodes,
                 self.root,
-                frustum_with::<I>(rays, group, o).as_ref(),
+                frustum.as_ref(),
                 None,
                 &|l| lane_ray(rays, l),
                 &|r| self.prefetch_leaf(r),
@@ -735,7 +796,16 @@ impl TriangleBvh {
                         || PacketWoop::new::<I>(rays, active),
                     );
                     for b in self.leaf(r) {
-                        leaf_closest_packet::<I, F>(b, pw, rays, lanes, &mut best, cull, filter);
+                        leaf_closest_packet::<I, F>(
+                            b,
+                            pw,
+                            rays,
+                            lanes,
+                            &mut best,
+                            cull,
+                            frustum.as_ref(),
+                            filter,
+                        );
                     }
                 },
             );
@@ -904,9 +974,17 @@ impl TriangleBvh {
                         let pw = get_or_make(&mut pw, || PacketWoop::new::<Counting>(rays, active));
                         v.leaves += 1;
                         for b in self.leaf(r) {
-                            v.triangles += 4 * u64::from(lanes.count_ones());
+                            let slots = tested_slots(b, pw, pr.frustum.as_ref(), cull, lanes);
+                            v.triangles += slots * u64::from(lanes.count_ones());
                             leaf_closest_packet::<Counting, AcceptAll>(
-                                b, pw, rays, lanes, &mut best, cull, &AcceptAll,
+                                b,
+                                pw,
+                                rays,
+                                lanes,
+                                &mut best,
+                                cull,
+                                pr.frustum.as_ref(),
+                                &AcceptAll,
                             );
                         }
                     },
@@ -967,5 +1045,99 @@ impl TriangleBvh {
     /// [`Self::occluded_packet`] counting only the triangle hits that `filter` accepts.
     pub fn occluded_packet_filtered<F: HitFilter>(&self, rays: &RayPacket, filter: F) -> u8 {
         dispatch!(self.kernel, I => self.occluded_packet_with::<I, F>(rays, &filter))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::isa::Sse2;
+    use crate::accel::triangle::intersect_triangle;
+
+    /// A small deterministic generator (xorshift), uniform in `[-1, 1)`.
+    struct XorShift(u64);
+    impl XorShift {
+        fn next(&mut self) -> f32 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 40) as f32 / (1u64 << 23) as f32 - 1.0
+        }
+        fn vec(&mut self) -> Vec3 {
+            Vec3::new(self.next(), self.next(), self.next())
+        }
+    }
+
+    #[test]
+    fn the_triangle_box_test_keeps_every_slot_a_lane_hits_and_drops_others() {
+        let mut rng = XorShift(0x9e37_79b9_7f4a_7c15);
+        let (mut kept, mut dropped, mut hits) = (0u32, 0u32, 0u32);
+        for _ in 0..4000 {
+            // a 4x2 block of camera rays from one origin (the benchmark's packets)
+            let origin = rng.vec() * 10.0;
+            let centre = rng.vec().normalize_or(Vec3::Z);
+            let u = centre.any_orthonormal_vector();
+            let v = centre.cross(u);
+            let pixel = 1e-3 * (1.0 + rng.next()).max(0.05);
+            let mut rays = RayPacket::default();
+            for l in 0..PACKET_LANES {
+                let (i, j) = ((l % 4) as f32 - 1.5, (l / 4) as f32 - 0.5);
+                let dir = centre + u * (i * pixel) + v * (j * pixel);
+                rays.set(l, &Ray::new(origin, dir));
+            }
+            // four triangles near the block's line of sight, of sizes from a pixel's footprint
+            // to far beyond it; some lie in an axis plane (a flat box)
+            let tris: Vec<([Vec3; 3], u32)> = (0..4)
+                .map(|k| {
+                    // up to 8 pixel footprints beside the block's centre
+                    let dist = 2.0 + 20.0 * (1.0 + rng.next());
+                    let side = (u * rng.next() + v * rng.next()) * (8.0 * pixel * dist);
+                    let at = origin + centre * dist + side;
+                    let size = 10f32.powf(-3.0 + 2.5 * (1.0 + rng.next()));
+                    let mut t = [
+                        at + rng.vec() * size,
+                        at + rng.vec() * size,
+                        at + rng.vec() * size,
+                    ];
+                    if rng.next() < -0.6 {
+                        let a = (k % 3) as usize;
+                        for p in &mut t {
+                            p[a] = at[a];
+                        }
+                    }
+                    (t, k)
+                })
+                .collect();
+            let block = TriBlock::new(&tris);
+            let (lo, hi) = block.boxes();
+            for (group, oct) in octant_groups::<Sse2>(&rays, 0xff) {
+                let Some(fr) = frustum_with::<Sse2>(&rays, group, oct) else {
+                    continue;
+                };
+                let all = fr.hit_boxes4(&lo, &hi, f32::INFINITY);
+                for (j, (t, _)) in tris.iter().enumerate() {
+                    let mut m = group;
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if let Some((th, ..)) = intersect_triangle(&rays.get(l), t[0], t[1], t[2]) {
+                            hits += 1;
+                            // kept without a cull, and with the lane's own after this hit
+                            assert!(all & (1 << j) != 0, "a hit slot dropped: {t:?}");
+                            let culled = fr.hit_boxes4(&lo, &hi, cull_of(th));
+                            assert!(culled & (1 << j) != 0, "a hit slot culled: {t:?}");
+                        }
+                    }
+                    if all & (1 << j) != 0 {
+                        kept += 1;
+                    } else {
+                        dropped += 1;
+                    }
+                }
+            }
+        }
+        // the test must both keep the hit triangles and drop a share of the others
+        assert!(hits > 1000, "{hits} lane hits");
+        assert!(dropped > kept / 4, "kept {kept}, dropped {dropped}");
     }
 }

@@ -349,6 +349,17 @@ impl TriBlock {
             prim,
         }
     }
+
+    /// The boxes of the four triangles, lower and upper corners per axis (an unused slot's
+    /// are NaN, which the frustum test ignores: its triangle test rejects it).
+    #[inline(always)]
+    pub fn boxes(&self) -> ([f32x4; 3], [f32x4; 3]) {
+        // (no closures: a part left out of line would be compiled for the baseline target)
+        let v = &self.v;
+        let lo = |a: usize| v[a].fast_min(v[3 + a]).fast_min(v[6 + a]);
+        let hi = |a: usize| v[a].fast_max(v[3 + a]).fast_max(v[6 + a]);
+        ([lo(0), lo(1), lo(2)], [hi(0), hi(1), hi(2)])
+    }
 }
 
 /// A [`WoopRay`] as the 4-slot kernel [`woop4`] reads it: the origin and shear constants
