@@ -356,9 +356,18 @@ impl TriBlock {
     pub fn boxes(&self) -> ([f32x4; 3], [f32x4; 3]) {
         // (no closures: a part left out of line would be compiled for the baseline target)
         let v = &self.v;
-        let lo = |a: usize| v[a].fast_min(v[3 + a]).fast_min(v[6 + a]);
-        let hi = |a: usize| v[a].fast_max(v[3 + a]).fast_max(v[6 + a]);
-        ([lo(0), lo(1), lo(2)], [hi(0), hi(1), hi(2)])
+        (
+            [
+                v[0].fast_min(v[3]).fast_min(v[6]),
+                v[1].fast_min(v[4]).fast_min(v[7]),
+                v[2].fast_min(v[5]).fast_min(v[8]),
+            ],
+            [
+                v[0].fast_max(v[3]).fast_max(v[6]),
+                v[1].fast_max(v[4]).fast_max(v[7]),
+                v[2].fast_max(v[5]).fast_max(v[8]),
+            ],
+        )
     }
 }
 
