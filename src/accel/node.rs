@@ -317,17 +317,9 @@ impl Frustum {
         let mut out = [f32x4::ZERO; HALVES];
         let mut out_far = [f32x4::ZERO; HALVES];
         for h in 0..HALVES {
-            let mut tnear = f32x4::splat(self.tmin);
-            let mut tfar = f32x4::splat(f32::INFINITY);
-            for a in 0..3 {
-                let xn = p[near_plane(OCT, a)][h] - f32x4::splat(self.o_near[a]);
-                let xf = p[far_plane(OCT, a)][h] - f32x4::splat(self.o_far[a]);
-                let lo = xn * f32x4::splat(self.i_near[a]);
-                let hi = xf * f32x4::splat(self.i_far[a]);
-                tnear = lo.fast_max(tnear);
-                tfar = hi.fast_min(tfar);
-            }
-            let tfar = (tfar * f32x4::splat(FAR_SCALE)).fast_min(f32x4::splat(cull));
+            let near = [0, 1, 2].map(|a| p[near_plane(OCT, a)][h]);
+            let far = [0, 1, 2].map(|a| p[far_plane(OCT, a)][h]);
+            let (tnear, tfar) = self.span4(&near, &far, cull);
             mask |= tnear.simd_le(tfar).to_bitmask() << (4 * h);
             out[h] = tnear;
             out_far[h] = tfar;
@@ -336,24 +328,34 @@ impl Frustum {
     }
 
     /// The mask of [`Self::hit`] for four boxes given as their lower and upper corners in SoA
-    /// (the boxes of a leaf block's triangles): the same operations per lane, so a box is
-    /// rejected only where each ray's own slab test would reject it.
+    /// (the boxes of a leaf block's triangles), by the same [`Self::span4`]: a box is rejected
+    /// only where each ray's own slab test would reject it.
     #[inline(always)]
     pub fn hit_boxes4(&self, lo: &[f32x4; 3], hi: &[f32x4; 3], cull: f32) -> u32 {
+        let mut near = *lo;
+        let mut far = *hi;
+        for a in 0..3 {
+            if self.oct & (1 << a) != 0 {
+                (near[a], far[a]) = (hi[a], lo[a]);
+            }
+        }
+        let (tnear, tfar) = self.span4(&near, &far, cull);
+        tnear.simd_le(tfar).to_bitmask()
+    }
+
+    /// Entry and exit bounds (the exit enlarged by `FAR_SCALE` and clamped to `cull`) of four
+    /// boxes given by their near and far planes per axis for the frustum's octant.
+    #[inline(always)]
+    fn span4(&self, near: &[f32x4; 3], far: &[f32x4; 3], cull: f32) -> (f32x4, f32x4) {
         let mut tnear = f32x4::splat(self.tmin);
         let mut tfar = f32x4::splat(f32::INFINITY);
         for a in 0..3 {
-            let (pn, pf) = if self.oct & (1 << a) != 0 {
-                (hi[a], lo[a])
-            } else {
-                (lo[a], hi[a])
-            };
-            let xn = pn - f32x4::splat(self.o_near[a]);
-            let xf = pf - f32x4::splat(self.o_far[a]);
+            let xn = near[a] - f32x4::splat(self.o_near[a]);
+            let xf = far[a] - f32x4::splat(self.o_far[a]);
             tnear = (xn * f32x4::splat(self.i_near[a])).fast_max(tnear);
             tfar = (xf * f32x4::splat(self.i_far[a])).fast_min(tfar);
         }
         let tfar = (tfar * f32x4::splat(FAR_SCALE)).fast_min(f32x4::splat(cull));
-        tnear.simd_le(tfar).to_bitmask()
+        (tnear, tfar)
     }
 }

@@ -770,7 +770,7 @@ fn finished_lanes<I: Isa>(cull: &[f32; PACKET_LANES]) -> u32 {
 
 /// The culling distances of `lanes` (the others `-inf`) and their maximum.
 #[inline(always)]
-fn masked_culls<I: Isa>(cull: &[f32; PACKET_LANES], lanes: u32) -> (I::V8, f32) {
+pub(crate) fn masked_culls<I: Isa>(cull: &[f32; PACKET_LANES], lanes: u32) -> (I::V8, f32) {
     let c = I::V8::load(cull);
     let c = if lanes == (1 << PACKET_LANES) - 1 {
         c

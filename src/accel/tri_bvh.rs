@@ -10,7 +10,7 @@ use super::build::{Params, PrimRef, build_wide, prim_refs, with_workers_awake};
 use super::isa::{Counting, Isa, Kernel, Vec8, Woop8, dispatch, kernel_accessors};
 use super::node::{EMPTY, Frustum, LEAF_BIT, Node, NodeRay, cull_of};
 use super::traverse::{
-    PacketRays, frustum_with, lane_ray, octant_groups, prefetch_item, prefetch_lines,
+    PacketRays, frustum_with, lane_ray, masked_culls, octant_groups, prefetch_item, prefetch_lines,
     traverse_frustum_with, traverse_packet_with, traverse_with,
 };
 use super::triangle::{TriBlock, WoopRay, WoopRay4, WoopRay8, is_valid_triangle, woop4};
@@ -388,30 +388,12 @@ fn slots_hit<I: Isa>(
     let Some(fr) = frustum else {
         return 0xf;
     };
-    let cmax = I::V8::load(cull)
-        .select(I::V8::splat(f32::NEG_INFINITY), lanes)
-        .hmax();
     let (lo, hi) = b.boxes();
-    fr.hit_boxes4(&lo, &hi, cmax)
+    fr.hit_boxes4(&lo, &hi, masked_culls::<I>(cull, lanes).1)
 }
 
-/// How many slots of `b` the packet leaf tests run the triangle test on for `lanes` (for
-/// [`TriangleBvh::visits_packet`]).
-fn tested_slots(
-    b: &TriBlock,
-    pw: &PacketWoop,
-    frustum: Option<&Frustum>,
-    cull: &[f32; PACKET_LANES],
-    lanes: u32,
-) -> u64 {
-    if pw.w8.is_some() && lanes.count_ones() >= WOOP8_LANES {
-        u64::from(slots_hit::<Counting>(b, frustum, cull, lanes).count_ones())
-    } else {
-        4
-    }
-}
-
-/// Closest-hit test of a leaf block for the packet lanes `lanes`.
+/// Closest-hit test of a leaf block for the packet lanes `lanes`; returns how many of its
+/// slots got the triangle test (for [`TriangleBvh::visits_packet`]; unused where inlined).
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn leaf_closest_packet<I: Isa, F: HitFilter>(
@@ -423,12 +405,12 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
     cull: &mut [f32; PACKET_LANES],
     frustum: Option<&Frustum>,
     filter: &F,
-) {
+) -> u32 {
     match pw.w8 {
         Some(ref w8) if lanes.count_ones() >= WOOP8_LANES => {
             let slots = slots_hit::<I>(b, frustum, cull, lanes);
             if slots == 0 {
-                return;
+                return 0;
             }
             let rel = w8.relative(b);
             let tmin = I::V8::load(&rays.t_min);
@@ -488,6 +470,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
             if changed != 0 {
                 set_lanes(cull, I::V8::load(&best.t).cull_of(), changed);
             }
+            slots.count_ones()
         }
         _ => {
             let mut m = lanes;
@@ -502,6 +485,7 @@ fn leaf_closest_packet<I: Isa, F: HitFilter>(
                     best.set_lane(l, &c);
                 }
             }
+            4
         }
     }
 }
@@ -974,9 +958,7 @@ impl TriangleBvh {
                         let pw = get_or_make(&mut pw, || PacketWoop::new::<Counting>(rays, active));
                         v.leaves += 1;
                         for b in self.leaf(r) {
-                            let slots = tested_slots(b, pw, pr.frustum.as_ref(), cull, lanes);
-                            v.triangles += slots * u64::from(lanes.count_ones());
-                            leaf_closest_packet::<Counting, AcceptAll>(
+                            let slots = leaf_closest_packet::<Counting, AcceptAll>(
                                 b,
                                 pw,
                                 rays,
@@ -986,6 +968,7 @@ impl TriangleBvh {
                                 pr.frustum.as_ref(),
                                 &AcceptAll,
                             );
+                            v.triangles += u64::from(slots * lanes.count_ones());
                         }
                     },
                 );
