@@ -317,8 +317,9 @@ impl Frustum {
         let mut out = [f32x4::ZERO; HALVES];
         let mut out_far = [f32x4::ZERO; HALVES];
         for h in 0..HALVES {
-            let near = [0, 1, 2].map(|a| p[near_plane(OCT, a)][h]);
-            let far = [0, 1, 2].map(|a| p[far_plane(OCT, a)][h]);
+            let (n, f) = (near_plane, far_plane);
+            let near = [p[n(OCT, 0)][h], p[n(OCT, 1)][h], p[n(OCT, 2)][h]];
+            let far = [p[f(OCT, 0)][h], p[f(OCT, 1)][h], p[f(OCT, 2)][h]];
             let (tnear, tfar) = self.span4(&near, &far, cull);
             mask |= tnear.simd_le(tfar).to_bitmask() << (4 * h);
             out[h] = tnear;
